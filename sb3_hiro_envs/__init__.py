@@ -1,0 +1,1 @@
+"""Gymnasium environments of the HIRO paper (filled in by the environments work)."""
