@@ -1,0 +1,198 @@
+"""The high-level replay buffer of HIRO: one entry per c-step window, relabelled at sample time."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.type_aliases import ReplayBufferSamples
+from stable_baselines3.common.vec_env import VecNormalize
+
+from sb3_hiro.correction import CORRECTIONS, off_policy_correction
+from sb3_hiro.goals import GoalSpec, LowLevelInput
+
+
+class HierarchicalReplayBuffer(ReplayBuffer):
+    """
+    Replay buffer of high-level transitions, one per window of (at most) c low-level steps.
+
+    Each entry holds ``s_t``, the goal ``g_t``, the scaled reward sum, ``s_{t+c}``, done/timeout,
+    the window's c states ``s_t .. s_{t+c-1}`` and c low-level actions ``a_t .. a_{t+c-1}`` (scaled to
+    [-1, 1]), and the window's length (an episode can end mid-window). The stored goal is never
+    overwritten: :meth:`sample` returns SB3 ``ReplayBufferSamples`` whose ``actions`` are the goals
+    *corrected* for the current low-level policy (:func:`sb3_hiro.correction.off_policy_correction`),
+    scaled to [-1, 1] like every SB3 buffer's actions.
+
+    Like SB3's ``HerReplayBuffer`` holds its env, this buffer holds the current low-level actor by
+    reference (:meth:`set_low_level_actor`); the reference is dropped when pickled and set again by
+    ``HIRO.load_replay_buffer``.
+
+    :param buffer_size: maximum number of windows
+    :param observation_space: the environment's observation space (the high level's input)
+    :param action_space: the goal space, ``Box(-half_range, half_range)``
+    :param device: PyTorch device of the sampled tensors (and of the correction)
+    :param n_envs: number of parallel envs (windows of all envs share one flat ring buffer)
+    :param optimize_memory_usage: not supported (must be False)
+    :param handle_timeout_termination: treat time-limit ends as non-terminal (the release: no
+        terminal masking at the time limit)
+    :param c: the window length, the paper's c
+    :param low_action_dim: size of the low-level action
+    :param goal_spec: the resolved goal spec (goal dims, their ranges, the low level's view)
+    :param correction: ``"sampling"`` (the paper's correction) or ``None`` (no correction)
+    :param n_correction_samples: number of Gaussian candidates (the release: 8, so 10 in all)
+    :param correction_std_scale: their standard deviation in units of the goal half-range (the release: 0.5)
+    """
+
+    window_observations: np.ndarray
+    window_actions: np.ndarray
+    window_lengths: np.ndarray
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        device: th.device | str = "auto",
+        n_envs: int = 1,
+        optimize_memory_usage: bool = False,
+        handle_timeout_termination: bool = True,
+        c: int = 10,
+        low_action_dim: int = 1,
+        goal_spec: GoalSpec | None = None,
+        correction: str | None = "sampling",
+        n_correction_samples: int = 8,
+        correction_std_scale: float = 0.5,
+    ):
+        if optimize_memory_usage:
+            raise ValueError("HierarchicalReplayBuffer does not support optimize_memory_usage=True")
+        if correction not in CORRECTIONS:
+            raise ValueError(f"Unknown correction={correction!r}; allowed values are {list(CORRECTIONS)}")
+        if goal_spec is None:
+            raise ValueError("HierarchicalReplayBuffer needs a goal_spec")
+        # Windows end at different steps in different envs: one flat ring buffer for all envs.
+        super().__init__(buffer_size, observation_space, action_space, device, n_envs=1, handle_timeout_termination=True)
+        self.n_envs_collecting = n_envs
+        self.handle_timeout_termination = handle_timeout_termination
+        self.c = c
+        self.goal_spec = goal_spec
+        self.correction = correction
+        self.n_correction_samples = n_correction_samples
+        self.correction_std_scale = correction_std_scale
+        obs_dim = int(np.prod(self.obs_shape))
+        self.low_input = LowLevelInput(goal_spec, obs_dim)
+        self.window_observations = np.zeros((self.buffer_size, c, obs_dim), dtype=np.float32)
+        self.window_actions = np.zeros((self.buffer_size, c, low_action_dim), dtype=np.float32)
+        self.window_lengths = np.zeros((self.buffer_size,), dtype=np.int64)
+        self.low_actor: Callable[[th.Tensor], th.Tensor] | None = None
+        self.generator: th.Generator | None = None
+        #: statistics of the last correction: how often each candidate won, mean shift from g_t
+        self.last_correction_stats: dict[str, float] = {}
+
+    def set_low_level_actor(self, low_actor: Callable[[th.Tensor], th.Tensor] | None) -> None:
+        """
+        Set the low-level actor the correction scores candidates with (held by reference).
+
+        :param low_actor: maps ``[low-level state, goal]`` rows to actions in [-1, 1]
+        """
+        self.low_actor = low_actor
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        # Like HerReplayBuffer drops its env: the actor is set again on load
+        state["low_actor"] = None
+        state["generator"] = None
+        return state
+
+    def add(  # type: ignore[override]
+        self,
+        obs: np.ndarray,
+        next_obs: np.ndarray,
+        goals: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        timeouts: np.ndarray,
+        window_observations: np.ndarray,
+        window_actions: np.ndarray,
+        window_lengths: np.ndarray,
+    ) -> None:
+        """
+        Store k finished windows at once (k may be 0).
+
+        :param obs: s_t, shape (k, obs_dim)
+        :param next_obs: s_{t+c} (the state after the window's last step), shape (k, obs_dim)
+        :param goals: g_t in goal units (not scaled), shape (k, goal_dim)
+        :param reward: the scaled sum of env rewards over the window, shape (k,)
+        :param done: whether the episode terminated at the window's end, shape (k,)
+        :param timeouts: whether it was cut by the time limit, shape (k,)
+        :param window_observations: s_t .. s_{t+c-1}, shape (k, c, obs_dim), rows past the length unused
+        :param window_actions: a_t .. a_{t+c-1} scaled to [-1, 1], shape (k, c, action_dim)
+        :param window_lengths: number of valid steps of each window, shape (k,)
+        """
+        k = len(obs)
+        if k == 0:
+            return
+        if k > self.buffer_size:
+            raise ValueError(f"Cannot add {k} windows to a buffer of size {self.buffer_size}")
+        idx = (self.pos + np.arange(k)) % self.buffer_size
+        self.observations[idx, 0] = obs
+        self.next_observations[idx, 0] = next_obs
+        self.actions[idx, 0] = goals
+        self.rewards[idx, 0] = reward
+        self.dones[idx, 0] = done
+        self.timeouts[idx, 0] = timeouts if self.handle_timeout_termination else 0.0
+        self.window_observations[idx] = window_observations
+        self.window_actions[idx] = window_actions
+        self.window_lengths[idx] = window_lengths
+        if self.pos + k >= self.buffer_size:
+            self.full = True
+        self.pos = int((self.pos + k) % self.buffer_size)
+
+    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ReplayBufferSamples:
+        goals = self.to_torch(self.actions[batch_inds, 0])
+        if self.correction is not None:
+            goals = self.correct_goals(batch_inds, goals)
+        half_range = self.to_torch(self.goal_spec.half_range)
+        data = (
+            self._normalize_obs(self.observations[batch_inds, 0], env),
+            None,
+            self._normalize_obs(self.next_observations[batch_inds, 0], env),
+            self.dones[batch_inds] * (1 - self.timeouts[batch_inds]),
+            self._normalize_reward(self.rewards[batch_inds], env),
+        )
+        obs, _, next_obs, dones, rewards = (self.to_torch(x) if x is not None else None for x in data)
+        return ReplayBufferSamples(obs, goals / half_range, next_obs, dones, rewards)  # type: ignore[arg-type]
+
+    def correct_goals(self, batch_inds: np.ndarray, goals: th.Tensor) -> th.Tensor:
+        """
+        The off-policy correction of the stored goals at ``batch_inds``.
+
+        :param batch_inds: buffer indices of the windows
+        :param goals: their stored goals g_t, shape (B, G)
+        :return: the corrected goals, shape (B, G)
+        """
+        if self.low_actor is None:
+            raise RuntimeError("The correction needs the low-level actor: call set_low_level_actor() first")
+        window_obs = self.to_torch(self.window_observations[batch_inds])
+        corrected, best = off_policy_correction(
+            self.low_actor,
+            low_states=self.low_input.state(window_obs),
+            state_goal_dims=self.low_input.goal_dims(window_obs),
+            actions=self.to_torch(self.window_actions[batch_inds]),
+            lengths=self.to_torch(self.window_lengths[batch_inds]),
+            original_goals=goals,
+            final_goal_dims=self.low_input.goal_dims(self.to_torch(self.next_observations[batch_inds, 0])),
+            half_range=self.to_torch(self.goal_spec.half_range),
+            n_samples=self.n_correction_samples,
+            std_scale=self.correction_std_scale,
+            generator=self.generator,
+        )
+        self.last_correction_stats = {
+            "original_goal_rate": (best == 0).float().mean().item(),
+            "achieved_change_rate": (best == 1).float().mean().item(),
+            "mean_shift": (corrected - goals).norm(dim=-1).mean().item(),
+        }
+        return corrected

@@ -1,0 +1,130 @@
+"""
+HIRO's off-policy correction (Nachum et al., 2018, section 3.3, eq. (5) and appendix C.2).
+
+A stored high-level transition ``(s_t, g_t, sum R, s_{t+c})`` was collected by an older low-level
+policy. Before the high level learns from it, ``g_t`` is relabelled with the goal ``g~`` that makes
+the stored low-level actions most likely under the *current* low-level policy::
+
+    log mu_lo(a_{t:t+c-1} | s_{t:t+c-1}, g~_{t:t+c-1})
+        ∝ -1/2 sum_i || a_i - mu_lo(s_i, g~_i) ||^2 + const                  (eq. 5)
+
+with ``g~_i`` carried through the window by the goal transition h, so that
+``g~_i = g~ + s_t - s_{t+i}``. The release uses 10 candidates: the original goal,
+``s_{t+c} - s_t`` and 8 samples from ``N(s_{t+c} - s_t, (0.5 * half_range)^2)``, all clipped to the
+goal range; actions are compared in units of the action half-range.
+
+Every candidate of every transition at every step goes through the low-level actor in one batched
+call: ``K x B x c`` rows, no Python loop.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch as th
+
+from sb3_hiro.goals import goal_transition
+
+#: The correction methods of :class:`sb3_hiro.HIRO` (``None`` is the no-correction ablation).
+CORRECTIONS = ("sampling", None)
+
+
+def correction_candidates(
+    original_goals: th.Tensor,
+    achieved_change: th.Tensor,
+    half_range: th.Tensor,
+    n_samples: int = 8,
+    std_scale: float = 0.5,
+    generator: th.Generator | None = None,
+) -> th.Tensor:
+    """
+    The candidate goals of the correction, all clipped to the goal range.
+
+    :param original_goals: g_t, shape (B, G)
+    :param achieved_change: s_{t+c} - s_t on the goal dims, shape (B, G)
+    :param half_range: goal half-range, shape (G,)
+    :param n_samples: number of Gaussian samples around ``achieved_change`` (the release: 8)
+    :param std_scale: their standard deviation in units of ``half_range`` (the release: 0.5)
+    :param generator: torch random generator for the samples
+    :return: candidates, shape (2 + n_samples, B, G): index 0 is the original goal, 1 the achieved change
+    """
+    noise = th.randn(
+        (n_samples, *achieved_change.shape),
+        generator=generator,
+        device=achieved_change.device,
+        dtype=achieved_change.dtype,
+    )
+    samples = achieved_change + noise * (std_scale * half_range)
+    candidates = th.cat([original_goals.unsqueeze(0), achieved_change.unsqueeze(0), samples], dim=0)
+    return th.maximum(th.minimum(candidates, half_range), -half_range)
+
+
+def candidate_log_probs(
+    low_actor: Callable[[th.Tensor], th.Tensor],
+    low_states: th.Tensor,
+    state_goal_dims: th.Tensor,
+    actions: th.Tensor,
+    lengths: th.Tensor,
+    candidates: th.Tensor,
+) -> th.Tensor:
+    """
+    The log-probability (up to a constant and a factor 1/2) of each window's stored actions under
+    the low-level actor, for each candidate goal: eq. (5) of the paper.
+
+    :param low_actor: the current low-level actor, mapping ``[state, goal]`` rows to actions in [-1, 1]
+    :param low_states: the low level's view of s_t .. s_{t+c-1}, shape (B, c, S)
+    :param state_goal_dims: the goal dims of s_t .. s_{t+c-1}, shape (B, c, G)
+    :param actions: the stored low-level actions a_t .. a_{t+c-1}, scaled to [-1, 1]
+        (i.e. divided by the action half-range), shape (B, c, A)
+    :param lengths: number of valid steps of each window (episodes can end mid-window), shape (B,)
+    :param candidates: candidate goals, shape (K, B, G)
+    :return: scores ``-sum_i ||a_i - mu_lo(s_i, g~_i)||^2``, shape (K, B)
+    """
+    n_candidates, batch_size, goal_dim = candidates.shape
+    c = low_states.shape[1]
+    # g~_i = h rolled from s_t: g~ + s_t - s_{t+i}
+    rolled_goals = goal_transition(state_goal_dims[:, :1].unsqueeze(0), candidates.unsqueeze(2), state_goal_dims.unsqueeze(0))
+    inputs = th.cat([low_states.unsqueeze(0).expand(n_candidates, -1, -1, -1), rolled_goals], dim=-1)
+    predicted = low_actor(inputs.reshape(n_candidates * batch_size * c, -1)).reshape(n_candidates, batch_size, c, -1)
+    squared_error = ((actions.unsqueeze(0) - predicted) ** 2).sum(-1)
+    valid = th.arange(c, device=lengths.device).unsqueeze(0) < lengths.unsqueeze(1)
+    return -(squared_error * valid).sum(-1)
+
+
+def off_policy_correction(
+    low_actor: Callable[[th.Tensor], th.Tensor],
+    low_states: th.Tensor,
+    state_goal_dims: th.Tensor,
+    actions: th.Tensor,
+    lengths: th.Tensor,
+    original_goals: th.Tensor,
+    final_goal_dims: th.Tensor,
+    half_range: th.Tensor,
+    n_samples: int = 8,
+    std_scale: float = 0.5,
+    generator: th.Generator | None = None,
+) -> tuple[th.Tensor, th.Tensor]:
+    """
+    Relabel high-level goals with the candidate that best explains the stored low-level actions.
+
+    :param low_actor: the current low-level actor, mapping ``[state, goal]`` rows to actions in [-1, 1]
+    :param low_states: the low level's view of s_t .. s_{t+c-1}, shape (B, c, S)
+    :param state_goal_dims: the goal dims of s_t .. s_{t+c-1}, shape (B, c, G)
+    :param actions: stored low-level actions scaled to [-1, 1], shape (B, c, A)
+    :param lengths: valid steps per window, shape (B,)
+    :param original_goals: the stored goals g_t, shape (B, G)
+    :param final_goal_dims: the goal dims of s_{t+c} (the state after the window's last step), shape (B, G)
+    :param half_range: goal half-range, shape (G,)
+    :param n_samples: number of Gaussian candidates (the release: 8)
+    :param std_scale: their standard deviation in units of ``half_range`` (the release: 0.5)
+    :param generator: torch random generator for the Gaussian candidates
+    :return: the corrected goals (B, G) and the index of the winning candidate (B,)
+        (0: the original goal, 1: s_{t+c} - s_t, 2..: a Gaussian sample)
+    """
+    achieved_change = final_goal_dims - state_goal_dims[:, 0]
+    candidates = correction_candidates(original_goals, achieved_change, half_range, n_samples, std_scale, generator)
+    with th.no_grad():
+        scores = candidate_log_probs(low_actor, low_states, state_goal_dims, actions, lengths, candidates)
+    best = scores.argmax(dim=0)
+    corrected = candidates.gather(0, best.view(1, -1, 1).expand(1, -1, candidates.shape[-1])).squeeze(0)
+    return corrected, best

@@ -1,0 +1,747 @@
+"""HIRO: data-efficient hierarchical reinforcement learning (Nachum et al., 2018) on Stable-Baselines3."""
+
+from __future__ import annotations
+
+import io
+import pathlib
+from collections.abc import Mapping
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.save_util import load_from_pkl, save_to_pkl
+from stable_baselines3.common.type_aliases import (
+    GymEnv,
+    MaybeCallback,
+    ReplayBufferSamples,
+    RolloutReturn,
+    Schedule,
+    TrainFreq,
+)
+from stable_baselines3.common.utils import get_schedule_fn, is_vectorized_observation, polyak_update, should_collect_more_steps
+from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.td3.policies import TD3Policy
+from torch.nn import functional as F
+
+from sb3_hiro.buffers import HierarchicalReplayBuffer
+from sb3_hiro.correction import CORRECTIONS
+from sb3_hiro.goals import GoalSpec, LowLevelInput, goal_transition, intrinsic_reward
+from sb3_hiro.policies import MlpPolicy
+
+SelfHIRO = TypeVar("SelfHIRO", bound="HIRO")
+
+CRITIC_LOSSES = ("huber", "mse")
+#: ``predict``'s state: (absolute subgoal positions on the goal dims, steps since the last goal)
+HIROState = tuple[np.ndarray, np.ndarray]
+
+
+def _positive(name: str, value: float, integer: bool = False) -> None:
+    if (integer and (not isinstance(value, (int, np.integer)) or isinstance(value, bool))) or not value > 0:
+        kind = "a positive integer" if integer else "positive"
+        raise ValueError(f"`{name}` must be {kind}, got {value!r}")
+
+
+class HIRO(OffPolicyAlgorithm):
+    """
+    HIRO: HIerarchical Reinforcement learning with Off-policy correction.
+
+    Data-Efficient Hierarchical Reinforcement Learning, Nachum, Gu, Lee and Levine, NeurIPS 2018.
+    Paper: https://arxiv.org/abs/1805.08296 ; authors' release: tensorflow/models research/efficient-hrl.
+
+    Two TD3 agents. Every ``c`` steps the high level (``model.high_policy``, input: the env
+    observation) proposes a goal ``g``: a desired *relative* change of the goal dims of the state.
+    Between its decisions the goal is carried by the goal transition ``h(s, g, s') = s + g - s'``.
+    The low level (``model.policy``, input: the state without the task's hidden dims, with x, y
+    zeroed, and the goal) acts in the env and learns from the intrinsic reward
+    ``-||s + g - s'||``. The high level learns from ``reward_scale * sum of env rewards`` over each
+    window, with its stored goals relabelled by the off-policy correction each time they are sampled.
+
+    All defaults follow the authors' release (``hiro_orig``). Noise scales are in the units of each
+    level's action (absolute), as in the release: the env's action units for the low level, goal
+    units for the high level.
+
+    :param policy: the policy class of both levels ("MlpPolicy": SB3's ``TD3Policy``)
+    :param env: the environment (a Box observation and action space), or its registered ID
+    :param goal_spec: which observation dims are goals, their half-ranges, which dims the low level
+        must not see and which it sees as zero: a :class:`sb3_hiro.GoalSpec` or a dict of its fields.
+        ``None`` reads the env's published defaults (``env.unwrapped.hiro_goal_spec``, as every
+        ``sb3_hiro_envs`` task has).
+    :param goal_space: name of a goal preset of the env (``"full"``: the paper's 15 qpos dims of the
+        ant; ``"xy"``: the position only); ``None`` takes the env's default (the paper's)
+    :param c: the paper's c: env steps between two high-level decisions
+    :param learning_rate: critic learning rate of both levels (constant or schedule)
+    :param actor_learning_rate: actor learning rate of both levels (constant or schedule)
+    :param high_learning_rate: critic learning rate of the high level, if it differs
+    :param high_actor_learning_rate: actor learning rate of the high level, if it differs
+    :param buffer_size: size of the low-level replay buffer (transitions)
+    :param high_buffer_size: size of the high-level replay buffer (windows)
+    :param learning_starts: env steps of random warm-up (uniform actions and goals) before learning
+    :param batch_size: minibatch size of the low level
+    :param high_batch_size: minibatch size of the high level (``None``: ``batch_size``)
+    :param tau: soft update coefficient of both levels' target networks
+    :param gamma: discount factor of the low level
+    :param high_gamma: discount factor of the high level, per window (``None``: ``gamma``)
+    :param train_freq: update the low level every ``train_freq`` steps (SB3's meaning)
+    :param gradient_steps: low-level gradient steps per rollout (-1: as many as env steps)
+    :param high_train_freq: env steps between high-level updates
+    :param high_gradient_steps: high-level gradient steps per ``high_train_freq`` env steps
+    :param policy_delay: critic updates per actor and target update, both levels
+    :param target_policy_noise: std of the target policy smoothing noise (absolute units)
+    :param target_noise_clip: clip of that noise (absolute units)
+    :param exploration_noise: std of the low level's Gaussian exploration noise (env action units);
+        a float or one value per action dim
+    :param high_exploration_noise: std of the high level's Gaussian exploration noise (goal units)
+    :param reward_scale: scale of the high level's reward, ``reward_scale * sum of env rewards``
+    :param correction: ``"sampling"``: the paper's off-policy correction; ``None``: no correction
+    :param n_correction_samples: Gaussian candidates of the correction (10 candidates in all)
+    :param correction_std_scale: their std in units of the goal half-range
+    :param critic_loss: ``"huber"`` (the release, delta 1) or ``"mse"`` (SB3's TD3)
+    :param action_noise: not used (HIRO's Gaussian exploration is set by ``exploration_noise``)
+    :param replay_buffer_class: low-level replay buffer class (``None``: SB3's ``ReplayBuffer``)
+    :param replay_buffer_kwargs: its keyword arguments
+    :param policy_kwargs: keyword arguments of the low-level policy (default: [300, 300] nets,
+        fused Adam)
+    :param high_policy_kwargs: keyword arguments of the high-level policy (``None``: ``policy_kwargs``)
+    :param stats_window_size: window of the rollout statistics
+    :param tensorboard_log: tensorboard log folder
+    :param verbose: verbosity level
+    :param seed: random seed
+    :param device: device of both levels (cpu, cuda, auto)
+    :param _init_setup_model: whether to build the networks at creation
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    policy: TD3Policy
+    high_policy: TD3Policy
+    replay_buffer: ReplayBuffer
+    high_replay_buffer: HierarchicalReplayBuffer
+
+    def __init__(
+        self,
+        policy: str | type[TD3Policy],
+        env: GymEnv | str,
+        goal_spec: GoalSpec | Mapping[str, Any] | None = None,
+        goal_space: str | None = None,
+        c: int = 10,
+        learning_rate: float | Schedule = 1e-3,
+        actor_learning_rate: float | Schedule = 1e-4,
+        high_learning_rate: float | Schedule | None = None,
+        high_actor_learning_rate: float | Schedule | None = None,
+        buffer_size: int = 200_000,
+        high_buffer_size: int = 200_000,
+        learning_starts: int = 2500,
+        batch_size: int = 100,
+        high_batch_size: int | None = None,
+        tau: float = 0.005,
+        gamma: float = 0.99,
+        high_gamma: float | None = None,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        high_train_freq: int = 10,
+        high_gradient_steps: int = 1,
+        policy_delay: int = 2,
+        target_policy_noise: float = 0.2,
+        target_noise_clip: float = 0.5,
+        exploration_noise: float | list[float] = 1.0,
+        high_exploration_noise: float | list[float] = 1.0,
+        reward_scale: float = 0.1,
+        correction: str | None = "sampling",
+        n_correction_samples: int = 8,
+        correction_std_scale: float = 0.5,
+        critic_loss: str = "huber",
+        action_noise: ActionNoise | None = None,
+        replay_buffer_class: type[ReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        high_policy_kwargs: dict[str, Any] | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ):
+        super().__init__(
+            policy,
+            env,
+            learning_rate,
+            buffer_size,
+            learning_starts,
+            batch_size,
+            tau,
+            gamma,
+            train_freq,
+            gradient_steps,
+            action_noise=action_noise,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            sde_support=False,
+            supported_action_spaces=None,  # checked below, with a clearer error
+            support_multi_env=True,
+        )
+        self.goal_spec = goal_spec
+        self.goal_space = goal_space
+        self.c = c
+        self.actor_learning_rate = actor_learning_rate
+        self.high_learning_rate = high_learning_rate
+        self.high_actor_learning_rate = high_actor_learning_rate
+        self.high_buffer_size = high_buffer_size
+        self.high_batch_size = high_batch_size
+        self.high_gamma = high_gamma
+        self.high_train_freq = high_train_freq
+        self.high_gradient_steps = high_gradient_steps
+        self.policy_delay = policy_delay
+        self.target_policy_noise = target_policy_noise
+        self.target_noise_clip = target_noise_clip
+        self.exploration_noise = exploration_noise
+        self.high_exploration_noise = high_exploration_noise
+        self.reward_scale = reward_scale
+        self.correction = correction
+        self.n_correction_samples = n_correction_samples
+        self.correction_std_scale = correction_std_scale
+        self.critic_loss = critic_loss
+        self.high_policy_kwargs = high_policy_kwargs
+        self._n_high_updates = 0
+        self._high_update_marker: int | None = None
+
+        if _init_setup_model:
+            self._setup_model()
+
+    # ------------------------------------------------------------------ set-up
+    def _check_arguments(self) -> None:
+        if not isinstance(self.action_space, spaces.Box):
+            raise ValueError(
+                f"HIRO needs a continuous action space: env action_space={self.action_space} is not a gymnasium.spaces.Box"
+            )
+        if not isinstance(self.observation_space, spaces.Box):
+            hint = " (flatten it, e.g. with gymnasium.wrappers.FlattenObservation)" if self.policy_class is MlpPolicy else ""
+            raise ValueError(
+                f"HIRO's policy {self.policy_class.__name__} needs a Box observation space, "
+                f"got observation_space={self.observation_space}{hint}"
+            )
+        if len(self.observation_space.shape) != 1:
+            raise ValueError(f"HIRO needs a flat (1-D) Box observation space, got shape {self.observation_space.shape}")
+        _positive("c", self.c, integer=True)
+        _positive("reward_scale", self.reward_scale)
+        _positive("high_train_freq", self.high_train_freq, integer=True)
+        _positive("policy_delay", self.policy_delay, integer=True)
+        _positive("high_buffer_size", self.high_buffer_size, integer=True)
+        if self.high_batch_size is not None:
+            _positive("high_batch_size", self.high_batch_size, integer=True)
+        if self.correction not in CORRECTIONS:
+            raise ValueError(f"Unknown correction={self.correction!r}; allowed values are {list(CORRECTIONS)}")
+        if self.critic_loss not in CRITIC_LOSSES:
+            raise ValueError(f"Unknown critic_loss={self.critic_loss!r}; allowed values are {list(CRITIC_LOSSES)}")
+        if self.n_correction_samples < 0:
+            raise ValueError(f"`n_correction_samples` must be >= 0, got {self.n_correction_samples}")
+
+    def _resolve_goal_spec(self) -> GoalSpec:
+        spec = self.goal_spec
+        if isinstance(spec, GoalSpec):
+            if self.goal_space is not None:
+                spec = GoalSpec.from_dict({**spec.__dict__, "presets": spec.presets}, preset=self.goal_space)
+        elif spec is not None:
+            spec = GoalSpec.from_dict(spec, preset=self.goal_space)
+        else:
+            defaults = None
+            if self.env is not None:
+                try:
+                    defaults = self.env.get_attr("hiro_goal_spec", indices=[0])[0]
+                except AttributeError:
+                    defaults = None
+            if defaults is None:
+                raise ValueError(
+                    "goal_spec=None and the env publishes no HIRO defaults (no `hiro_goal_spec` attribute): "
+                    "pass goal_spec={'goal_indices': ..., 'goal_half_range': ...} (see sb3_hiro.GoalSpec)"
+                )
+            spec = GoalSpec.from_dict(defaults, preset=self.goal_space)
+        assert isinstance(self.observation_space, spaces.Box)
+        return spec.resolve(self.observation_space)
+
+    def _setup_model(self) -> None:
+        self._check_arguments()
+        self._setup_lr_schedule()
+        self.set_random_seed(self.seed)
+        self._convert_train_freq()
+        assert isinstance(self.observation_space, spaces.Box) and isinstance(self.action_space, spaces.Box)
+
+        if getattr(self, "resolved_goal_spec", None) is None:  # a loaded model already has it
+            self.resolved_goal_spec = self._resolve_goal_spec()
+        obs_dim = int(self.observation_space.shape[0])
+        self.low_input = LowLevelInput(self.resolved_goal_spec, obs_dim)
+        self.low_observation_space = spaces.Box(-np.inf, np.inf, (self.low_input.dim,), dtype=np.float32)
+        self.goal_action_space = self.resolved_goal_spec.goal_space()
+
+        policy_kwargs = {"net_arch": [300, 300], "optimizer_kwargs": {"fused": True}, **self.policy_kwargs}
+        high_policy_kwargs = (
+            policy_kwargs
+            if self.high_policy_kwargs is None
+            else {
+                "net_arch": [300, 300],
+                "optimizer_kwargs": {"fused": True},
+                **self.high_policy_kwargs,
+            }
+        )
+        self.policy = self.policy_class(self.low_observation_space, self.action_space, self.lr_schedule, **policy_kwargs)
+        self.policy = self.policy.to(self.device)
+        high_lr = self.learning_rate if self.high_learning_rate is None else self.high_learning_rate
+        self.high_policy = self.policy_class(
+            self.observation_space, self.goal_action_space, get_schedule_fn(high_lr), **high_policy_kwargs
+        ).to(self.device)
+
+        # learning-rate schedules: (optimizer, schedule) of each actor and critic
+        high_actor_lr = self.actor_learning_rate if self.high_actor_learning_rate is None else self.high_actor_learning_rate
+        self._lr_schedules = [
+            (self.policy.critic.optimizer, self.lr_schedule),
+            (self.policy.actor.optimizer, get_schedule_fn(self.actor_learning_rate)),
+            (self.high_policy.critic.optimizer, get_schedule_fn(high_lr)),
+            (self.high_policy.actor.optimizer, get_schedule_fn(high_actor_lr)),
+        ]
+        self._apply_learning_rates(1.0)
+
+        if self.replay_buffer_class is None:
+            self.replay_buffer_class = ReplayBuffer
+        if self.replay_buffer is None:
+            self.replay_buffer = self.replay_buffer_class(
+                self.buffer_size,
+                self.low_observation_space,
+                self.action_space,
+                device=self.device,
+                n_envs=self.n_envs,
+                **self.replay_buffer_kwargs,
+            )
+        if getattr(self, "high_replay_buffer", None) is None:
+            self.high_replay_buffer = HierarchicalReplayBuffer(
+                self.high_buffer_size,
+                self.observation_space,
+                self.goal_action_space,
+                device=self.device,
+                n_envs=self.n_envs,
+                c=self.c,
+                low_action_dim=int(np.prod(self.action_space.shape)),
+                goal_spec=self.resolved_goal_spec,
+                correction=self.correction,
+                n_correction_samples=self.n_correction_samples,
+                correction_std_scale=self.correction_std_scale,
+            )
+        self.high_replay_buffer.set_low_level_actor(self.policy.actor)
+
+        # noise scales in [-1, 1] units of each level's action
+        low_half = th.as_tensor((self.action_space.high - self.action_space.low) / 2, dtype=th.float32, device=self.device)
+        high_half = th.as_tensor(self.resolved_goal_spec.half_range, device=self.device)
+        self._noise_scale = {"low": 1.0 / low_half, "high": 1.0 / high_half}
+        self._exploration_std = {
+            "low": (np.asarray(self.exploration_noise, dtype=np.float32) / low_half.cpu().numpy()).astype(np.float32),
+            "high": (np.asarray(self.high_exploration_noise, dtype=np.float32) / self.resolved_goal_spec.half_range).astype(
+                np.float32
+            ),
+        }
+        self._rollout_state: dict[str, np.ndarray] | None = None
+
+    def _apply_learning_rates(self, progress_remaining: float) -> None:
+        for optimizer, schedule in self._lr_schedules:
+            for group in optimizer.param_groups:
+                group["lr"] = schedule(progress_remaining)
+
+    # ------------------------------------------------------------------ acting
+    def _high_level_goals(self, obs: np.ndarray, explore: bool) -> np.ndarray:
+        """Goals g (goal units) proposed by the high level for ``obs``, with exploration noise if asked."""
+        with th.no_grad():
+            scaled = self.high_policy.actor(th.as_tensor(obs, device=self.device)).cpu().numpy()
+        if explore:
+            scaled = np.clip(scaled + np.random.normal(size=scaled.shape) * self._exploration_std["high"], -1.0, 1.0)
+        return (scaled * self.resolved_goal_spec.half_range).astype(np.float32)
+
+    def _low_level_actions(self, low_obs: np.ndarray, explore: bool) -> np.ndarray:
+        """Low-level actions scaled to [-1, 1] for ``[state, goal]`` rows, with exploration noise if asked."""
+        with th.no_grad():
+            scaled = self.policy.actor(th.as_tensor(low_obs, device=self.device)).cpu().numpy()
+        if explore:
+            scaled = np.clip(scaled + np.random.normal(size=scaled.shape) * self._exploration_std["low"], -1.0, 1.0)
+        return scaled.astype(np.float32)
+
+    def _hierarchy_step(
+        self,
+        obs: np.ndarray,
+        subgoals: np.ndarray,
+        steps: np.ndarray,
+        new_goal: np.ndarray,
+        explore: bool,
+        warmup: bool = False,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """
+        One step of the hierarchy for a batch of envs.
+
+        The goal is kept as the absolute subgoal position ``s_t + g_t`` (on the goal dims), which the
+        goal transition h leaves unchanged; the current relative goal is ``subgoal - s``.
+
+        :param obs: env observations, shape (n, obs_dim)
+        :param subgoals: absolute subgoal positions, shape (n, goal_dim); updated in place where a new goal is set
+        :param steps: steps since each env's last goal, shape (n,); updated in place
+        :param new_goal: envs that take a new goal from the high level now, shape (n,) bool
+        :param explore: add exploration noise at both levels
+        :param warmup: draw uniform random goals and actions (the warm-up)
+        :return: the low-level actions scaled to [-1, 1], the relative goals and the low-level inputs
+        """
+        state_goal = self.low_input.goal_dims(obs)
+        if new_goal.any():
+            if warmup:
+                goals = np.random.uniform(-1.0, 1.0, size=(int(new_goal.sum()), self.resolved_goal_spec.goal_dim))
+                goals = (goals * self.resolved_goal_spec.half_range).astype(np.float32)
+            else:
+                goals = self._high_level_goals(obs[new_goal], explore)
+            subgoals[new_goal] = state_goal[new_goal] + goals
+            steps[new_goal] = 0
+        goal = (subgoals - state_goal).astype(np.float32)
+        low_obs = self.low_input(obs, goal)
+        if warmup:
+            scaled_action = np.random.uniform(-1.0, 1.0, size=(len(obs), *self.action_space.shape)).astype(np.float32)
+        else:
+            scaled_action = self._low_level_actions(low_obs, explore)
+        steps += 1
+        return scaled_action, goal, low_obs
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """
+        Act with the whole hierarchy.
+
+        ``state`` carries, per env, the current goal as its absolute position on the goal dims and the
+        steps since it was set: a new goal is drawn from the high level every ``c`` steps and at each
+        episode start. Pass the returned state back at the next call (as ``evaluate_policy`` does).
+
+        :param observation: env observation(s)
+        :param state: ``(subgoal positions (n, goal_dim), steps since the last goal (n,))`` or None at the start
+        :param episode_start: whether each env starts a new episode, shape (n,)
+        :param deterministic: act without exploration noise
+        :return: the env action(s) and the next state
+        """
+        assert isinstance(self.observation_space, spaces.Box)
+        obs = np.asarray(observation, dtype=np.float32)
+        vectorized = is_vectorized_observation(obs, self.observation_space)
+        obs = obs.reshape((-1, *self.observation_space.shape))
+        n = len(obs)
+        if state is None:
+            subgoals = np.zeros((n, self.resolved_goal_spec.goal_dim), dtype=np.float32)
+            steps = np.zeros(n, dtype=np.int64)
+        else:
+            subgoals, steps = np.array(state[0], dtype=np.float32), np.array(state[1], dtype=np.int64)
+            if subgoals.shape != (n, self.resolved_goal_spec.goal_dim) or steps.shape != (n,):
+                raise ValueError(
+                    f"HIRO's predict state must be (subgoals of shape {(n, self.resolved_goal_spec.goal_dim)}, "
+                    f"steps of shape {(n,)}), got shapes {subgoals.shape} and {steps.shape}"
+                )
+        new_goal = steps % self.c == 0 if state is not None else np.ones(n, dtype=bool)
+        if episode_start is not None:
+            new_goal = new_goal | np.asarray(episode_start, dtype=bool).reshape(n)
+        scaled_action, _, _ = self._hierarchy_step(obs, subgoals, steps, new_goal, explore=not deterministic)
+        action = self.policy.unscale_action(scaled_action)
+        if not vectorized:
+            action = action.squeeze(axis=0)
+        return action, (subgoals, steps)
+
+    # ------------------------------------------------------------------ collecting
+    def _setup_learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        reset_num_timesteps: bool = True,
+        tb_log_name: str = "run",
+        progress_bar: bool = False,
+    ) -> tuple[int, BaseCallback]:
+        last_obs = self._last_obs
+        result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+        if self._rollout_state is None or self._last_obs is not last_obs:
+            self._reset_rollout_state()
+        return result
+
+    def _reset_rollout_state(self) -> None:
+        n, obs_dim = self.n_envs, int(self.observation_space.shape[0])  # type: ignore[index]
+        self._rollout_state = {
+            "subgoals": np.zeros((n, self.resolved_goal_spec.goal_dim), dtype=np.float32),
+            "steps": np.zeros(n, dtype=np.int64),
+            "new_goal": np.ones(n, dtype=bool),
+            "goals": np.zeros((n, self.resolved_goal_spec.goal_dim), dtype=np.float32),
+            "start_obs": np.zeros((n, obs_dim), dtype=np.float32),
+            "window_obs": np.zeros((n, self.c, obs_dim), dtype=np.float32),
+            "window_actions": np.zeros((n, self.c, *self.action_space.shape), dtype=np.float32),
+            "reward_sum": np.zeros(n, dtype=np.float32),
+        }
+
+    def collect_rollouts(
+        self,
+        env: VecEnv,
+        callback: BaseCallback,
+        train_freq: TrainFreq,
+        replay_buffer: ReplayBuffer,
+        action_noise: ActionNoise | None = None,
+        learning_starts: int = 0,
+        log_interval: int | None = None,
+    ) -> RolloutReturn:
+        """
+        Run the hierarchy in the env, storing low-level transitions in ``replay_buffer`` and finished
+        c-step windows in ``high_replay_buffer``.
+
+        :param env: the training env
+        :param callback: called at each step
+        :param train_freq: how much experience to collect
+        :param replay_buffer: the low-level buffer
+        :param action_noise: unused (see ``exploration_noise``)
+        :param learning_starts: warm-up steps with uniform random goals and actions
+        :param log_interval: log every ``log_interval`` episodes
+        :return: the rollout summary
+        """
+        self.policy.set_training_mode(False)
+        self.high_policy.set_training_mode(False)
+        assert self._rollout_state is not None and self._last_obs is not None
+        rs = self._rollout_state
+        num_collected_steps, num_collected_episodes = 0, 0
+        callback.on_rollout_start()
+        continue_training = True
+        while should_collect_more_steps(train_freq, num_collected_steps, num_collected_episodes):
+            obs = np.asarray(self._last_obs, dtype=np.float32)
+            new_goal = rs["new_goal"]
+            warmup = self.num_timesteps < learning_starts
+            scaled_action, goal, low_obs = self._hierarchy_step(
+                obs, rs["subgoals"], rs["steps"], new_goal, explore=True, warmup=warmup
+            )
+            if new_goal.any():
+                rs["goals"][new_goal] = goal[new_goal]
+                rs["start_obs"][new_goal] = obs[new_goal]
+                rs["reward_sum"][new_goal] = 0.0
+            # index of this step within each env's window
+            k = rs["steps"] - 1
+            rs["window_obs"][np.arange(env.num_envs), k] = obs
+            rs["window_actions"][np.arange(env.num_envs), k] = scaled_action
+
+            new_obs, rewards, dones, infos = env.step(self.policy.unscale_action(scaled_action))
+            self.num_timesteps += env.num_envs
+            num_collected_steps += 1
+
+            callback.update_locals(locals())
+            if not callback.on_step():
+                return RolloutReturn(num_collected_steps * env.num_envs, num_collected_episodes, continue_training=False)
+            self._update_info_buffer(infos, dones)
+
+            # the true next state (VecEnv auto-resets: the terminal one is in infos)
+            next_obs = np.array(new_obs, dtype=np.float32)
+            for i in np.flatnonzero(dones):
+                if infos[i].get("terminal_observation") is not None:
+                    next_obs[i] = infos[i]["terminal_observation"]
+
+            # low level: intrinsic reward and next goal by the goal transition h
+            state_goal, next_state_goal = self.low_input.goal_dims(obs), self.low_input.goal_dims(next_obs)
+            r_low = intrinsic_reward(state_goal, goal, next_state_goal)
+            next_goal = goal_transition(state_goal, goal, next_state_goal)
+            replay_buffer.add(low_obs, self.low_input(next_obs, next_goal), scaled_action, r_low, dones, infos)
+            self.logger.record_mean("rollout/intrinsic_reward", float(r_low.mean()))
+
+            # high level: finished windows
+            rs["reward_sum"] += np.asarray(rewards, dtype=np.float32)
+            window_end = dones | (rs["steps"] >= self.c)
+            if window_end.any():
+                timeouts = np.array([infos[i].get("TimeLimit.truncated", False) for i in range(env.num_envs)])
+                self.high_replay_buffer.add(
+                    obs=rs["start_obs"][window_end],
+                    next_obs=next_obs[window_end],
+                    goals=rs["goals"][window_end],
+                    reward=self.reward_scale * rs["reward_sum"][window_end],
+                    done=dones[window_end].astype(np.float32),
+                    timeouts=timeouts[window_end].astype(np.float32),
+                    window_observations=rs["window_obs"][window_end],
+                    window_actions=rs["window_actions"][window_end],
+                    window_lengths=rs["steps"][window_end],
+                )
+                final_distance = np.linalg.norm(next_goal[window_end], axis=-1)
+                self.logger.record_mean("rollout/subgoal_final_distance", float(final_distance.mean()))
+            rs["new_goal"] = window_end
+
+            self._last_obs = new_obs
+            self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
+            self._on_step()
+            for done in dones:
+                if done:
+                    num_collected_episodes += 1
+                    self._episode_num += 1
+                    if log_interval is not None and self._episode_num % log_interval == 0:
+                        self.dump_logs()
+        callback.on_rollout_end()
+        return RolloutReturn(num_collected_steps * env.num_envs, num_collected_episodes, continue_training)
+
+    # ------------------------------------------------------------------ training
+    def _td3_update(
+        self, policy: TD3Policy, data: ReplayBufferSamples, gamma: float, noise_scale: th.Tensor, update_actor: bool
+    ) -> tuple[float, float | None]:
+        """
+        One TD3 update (Fujimoto et al., 2018) of either level: twin critics, clipped target policy
+        smoothing, delayed actor and target updates.
+
+        :param policy: the level's TD3 policy
+        :param data: a minibatch (actions scaled to [-1, 1])
+        :param gamma: the level's discount
+        :param noise_scale: 1 / action half-range, to turn absolute noise into [-1, 1] units
+        :param update_actor: also update the actor and the target networks (every ``policy_delay``)
+        :return: critic loss, actor loss (None if not updated)
+        """
+        with th.no_grad():
+            noise = th.randn_like(data.actions) * (self.target_policy_noise * noise_scale)
+            clip = self.target_noise_clip * noise_scale
+            noise = th.maximum(th.minimum(noise, clip), -clip)
+            next_actions = (policy.actor_target(data.next_observations) + noise).clamp(-1, 1)
+            next_q = th.cat(policy.critic_target(data.next_observations, next_actions), dim=1)
+            next_q, _ = th.min(next_q, dim=1, keepdim=True)
+            target_q = data.rewards + (1 - data.dones) * gamma * next_q
+        current_q = policy.critic(data.observations, data.actions)
+        loss_fn = F.smooth_l1_loss if self.critic_loss == "huber" else F.mse_loss
+        critic_loss = sum(loss_fn(q, target_q) for q in current_q)
+        assert isinstance(critic_loss, th.Tensor)
+        policy.critic.optimizer.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        policy.critic.optimizer.step()
+        actor_loss_value = None
+        if update_actor:
+            actor_loss = -policy.critic.q1_forward(data.observations, policy.actor(data.observations)).mean()
+            policy.actor.optimizer.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            policy.actor.optimizer.step()
+            polyak_update(policy.critic.parameters(), policy.critic_target.parameters(), self.tau)
+            polyak_update(policy.actor.parameters(), policy.actor_target.parameters(), self.tau)
+            actor_loss_value = actor_loss.item()
+        return critic_loss.item(), actor_loss_value
+
+    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        self.policy.set_training_mode(True)
+        self.high_policy.set_training_mode(True)
+        self._apply_learning_rates(self._current_progress_remaining)
+
+        for _ in range(gradient_steps):
+            self._n_updates += 1
+            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+            critic_loss, actor_loss = self._td3_update(
+                self.policy, data, self.gamma, self._noise_scale["low"], self._n_updates % self.policy_delay == 0
+            )
+            self.logger.record_mean("train/low/critic_loss", critic_loss)
+            if actor_loss is not None:
+                self.logger.record_mean("train/low/actor_loss", actor_loss)
+
+        # high level: high_gradient_steps updates every high_train_freq env steps, counted from the warm-up's end
+        if self._high_update_marker is None or self._high_update_marker < self.learning_starts:
+            self._high_update_marker = max(self.learning_starts, self.num_timesteps - self.n_envs)
+        n_high = (self.num_timesteps // self.high_train_freq - self._high_update_marker // self.high_train_freq) * (
+            self.high_gradient_steps
+        )
+        self._high_update_marker = self.num_timesteps
+        if self.high_replay_buffer.size() == 0:
+            n_high = 0
+        high_batch_size = self.high_batch_size or batch_size
+        high_gamma = self.gamma if self.high_gamma is None else self.high_gamma
+        for _ in range(n_high):
+            self._n_high_updates += 1
+            data = self.high_replay_buffer.sample(high_batch_size, env=self._vec_normalize_env)
+            critic_loss, actor_loss = self._td3_update(
+                self.high_policy, data, high_gamma, self._noise_scale["high"], self._n_high_updates % self.policy_delay == 0
+            )
+            self.logger.record_mean("train/high/critic_loss", critic_loss)
+            if actor_loss is not None:
+                self.logger.record_mean("train/high/actor_loss", actor_loss)
+            for key, value in self.high_replay_buffer.last_correction_stats.items():
+                self.logger.record_mean(f"correction/{key}", value)
+
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/high/n_updates", self._n_high_updates, exclude="tensorboard")
+
+    def learn(
+        self: SelfHIRO,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "HIRO",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfHIRO:
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+    # ------------------------------------------------------------------ saving
+    def _excluded_save_params(self) -> list[str]:
+        return [
+            *super()._excluded_save_params(),
+            "high_policy",
+            "high_replay_buffer",
+            "low_input",
+            "_lr_schedules",
+            "_noise_scale",
+            "_exploration_std",
+            "_rollout_state",
+        ]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        state_dicts = [
+            "policy",
+            "policy.actor.optimizer",
+            "policy.critic.optimizer",
+            "high_policy",
+            "high_policy.actor.optimizer",
+            "high_policy.critic.optimizer",
+        ]
+        return state_dicts, []
+
+    def save_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
+        """
+        Save both replay buffers (low-level transitions and high-level windows) in one pickle file.
+
+        :param path: file to write (created with its folders if needed)
+        """
+        save_to_pkl(path, {"low": self.replay_buffer, "high": self.high_replay_buffer}, self.verbose)
+
+    def load_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True) -> None:
+        """
+        Load both replay buffers saved by :meth:`save_replay_buffer`.
+
+        :param path: the pickle file
+        :param truncate_last_traj: unused (kept for SB3's signature)
+        """
+        buffers = load_from_pkl(path, self.verbose)
+        if not (isinstance(buffers, dict) and set(buffers) == {"low", "high"}):
+            raise ValueError(
+                f"{path} does not hold HIRO replay buffers (expected the dict written by HIRO.save_replay_buffer, "
+                f"got {type(buffers).__name__})"
+            )
+        low, high = buffers["low"], buffers["high"]
+        if low.observation_space != self.low_observation_space or low.action_space != self.action_space:
+            raise ValueError(
+                f"The low-level replay buffer in {path} was saved for observation space {low.observation_space} and "
+                f"action space {low.action_space}, but this model has {self.low_observation_space} and {self.action_space}"
+            )
+        if high.observation_space != self.observation_space or high.c != self.c:
+            raise ValueError(
+                f"The high-level replay buffer in {path} was saved for observation space {high.observation_space} "
+                f"and c={high.c}, but this model has {self.observation_space} and c={self.c}"
+            )
+        low.device = high.device = self.device
+        high.set_low_level_actor(self.policy.actor)
+        high.correction = self.correction
+        self.replay_buffer, self.high_replay_buffer = low, high

@@ -1,0 +1,8 @@
+"""Policies of HIRO: each level is an SB3 TD3 policy (actor and twin critics)."""
+
+from stable_baselines3.td3.policies import TD3Policy
+
+#: Both levels use SB3's TD3 MLP policy; the low level's input is ``[state, goal]``.
+MlpPolicy = TD3Policy
+
+__all__ = ["MlpPolicy"]
