@@ -80,7 +80,7 @@ def candidate_log_probs(
     :param candidates: candidate goals, shape (K, B, G)
     :return: scores ``-sum_i ||a_i - mu_lo(s_i, g~_i)||^2``, shape (K, B)
     """
-    n_candidates, batch_size, goal_dim = candidates.shape
+    n_candidates, batch_size, _goal_dim = candidates.shape
     c = low_states.shape[1]
     # g~_i = h rolled from s_t: g~ + s_t - s_{t+i}
     rolled_goals = goal_transition(state_goal_dims[:, :1].unsqueeze(0), candidates.unsqueeze(2), state_goal_dims.unsqueeze(0))

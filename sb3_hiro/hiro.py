@@ -24,7 +24,7 @@ from stable_baselines3.common.type_aliases import (
     Schedule,
     TrainFreq,
 )
-from stable_baselines3.common.utils import get_schedule_fn, is_vectorized_observation, polyak_update, should_collect_more_steps
+from stable_baselines3.common.utils import FloatSchedule, is_vectorized_observation, polyak_update, should_collect_more_steps
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.td3.policies import TD3Policy
 from torch.nn import functional as F
@@ -298,16 +298,16 @@ class HIRO(OffPolicyAlgorithm):
         self.policy = self.policy.to(self.device)
         high_lr = self.learning_rate if self.high_learning_rate is None else self.high_learning_rate
         self.high_policy = self.policy_class(
-            self.observation_space, self.goal_action_space, get_schedule_fn(high_lr), **high_policy_kwargs
+            self.observation_space, self.goal_action_space, FloatSchedule(high_lr), **high_policy_kwargs
         ).to(self.device)
 
         # learning-rate schedules: (optimizer, schedule) of each actor and critic
         high_actor_lr = self.actor_learning_rate if self.high_actor_learning_rate is None else self.high_actor_learning_rate
         self._lr_schedules = [
             (self.policy.critic.optimizer, self.lr_schedule),
-            (self.policy.actor.optimizer, get_schedule_fn(self.actor_learning_rate)),
-            (self.high_policy.critic.optimizer, get_schedule_fn(high_lr)),
-            (self.high_policy.actor.optimizer, get_schedule_fn(high_actor_lr)),
+            (self.policy.actor.optimizer, FloatSchedule(self.actor_learning_rate)),
+            (self.high_policy.critic.optimizer, FloatSchedule(high_lr)),
+            (self.high_policy.actor.optimizer, FloatSchedule(high_actor_lr)),
         ]
         self._apply_learning_rates(1.0)
 

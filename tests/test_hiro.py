@@ -1,0 +1,244 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.callbacks import CheckpointCallback
+from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.evaluation import evaluate_policy
+from tiny_env import TinyPointEnv
+
+from sb3_hiro import HIRO
+
+SMALL = dict(policy_kwargs=dict(net_arch=[32, 32]), learning_starts=50, buffer_size=2000, high_buffer_size=500)
+
+
+def make_model(n_envs: int = 1, seed: int = 0, **kwargs) -> HIRO:
+    env = make_vec_env(TinyPointEnv, n_envs=n_envs, seed=seed)
+    return HIRO("MlpPolicy", env, seed=seed, c=5, **{**SMALL, **kwargs})
+
+
+@pytest.mark.parametrize("n_envs", [1, 2])
+def test_learn_runs_and_logs_both_levels(n_envs):
+    model = make_model(n_envs)
+    model.learn(300)
+    assert model.num_timesteps >= 300
+    assert model.replay_buffer.size() > 0 and model.high_replay_buffer.size() > 0
+    assert model._n_high_updates > 0
+    assert model._n_updates > 0
+
+
+def test_learn_with_terminating_episodes_and_progress_bar():
+    env = make_vec_env(lambda: TinyPointEnv(terminate_at_target=True), n_envs=2, seed=1)
+    model = HIRO("MlpPolicy", env, seed=1, c=3, **SMALL)
+    model.learn(200, progress_bar=True)
+    lengths = model.high_replay_buffer.window_lengths[: model.high_replay_buffer.size()]
+    assert lengths.min() >= 1 and lengths.max() <= 3
+
+
+def test_windows_are_stored_consistently():
+    """Each stored window starts where the previous one of the same episode ended, and carries c steps."""
+    model = make_model(learning_starts=1000)  # warm-up only: windows of uniform random goals
+    model.learn(100)
+    buf = model.high_replay_buffer
+    n = buf.size()
+    assert n == 100 // 5
+    obs, next_obs = buf.observations[:n, 0], buf.next_observations[:n, 0]
+    np.testing.assert_array_equal(buf.window_observations[:n, 0], obs)
+    # TinyPointEnv episodes are 25 steps = 5 windows: consecutive windows inside an episode chain up
+    for i in range(n - 1):
+        if (i + 1) % 5 != 0:
+            np.testing.assert_allclose(obs[i + 1], next_obs[i], atol=1e-6)
+    assert np.all(buf.window_lengths[:n] == 5)
+    assert np.all(np.abs(buf.actions[:n, 0]) <= 3.0)  # goals in the goal range
+    # timeouts (episode ends at 25 steps) are flagged, and not treated as terminal
+    assert buf.timeouts[:n, 0].sum() == 4 and buf.dones[:n, 0].sum() == 4
+
+
+def test_high_level_reward_is_the_scaled_sum_of_env_rewards():
+    rewards = []
+
+    class Recorder(gym.Wrapper):
+        def step(self, action):
+            out = super().step(action)
+            rewards.append(out[1])
+            return out
+
+    env = make_vec_env(lambda: Recorder(TinyPointEnv()), n_envs=1, seed=3)
+    model = HIRO("MlpPolicy", env, seed=3, c=5, reward_scale=0.1, **SMALL)
+    model.learn(50)
+    sums = 0.1 * np.array(rewards[:50]).reshape(10, 5).sum(1)
+    np.testing.assert_allclose(model.high_replay_buffer.rewards[:10, 0], sums, rtol=1e-5)
+
+
+def test_low_level_transitions_use_the_intrinsic_reward_and_goal_transition():
+    model = make_model(learning_starts=1000)
+    model.learn(20)
+    buf = model.replay_buffer
+    obs, next_obs = buf.observations[:20, 0], buf.next_observations[:20, 0]
+    # low-level input is [x, y, gx, gy] (target hidden); reward = -||s + g - s'||, next goal = s + g - s'
+    goal, next_goal = obs[:, 2:], next_obs[:, 2:]
+    np.testing.assert_allclose(next_goal, obs[:, :2] + goal - next_obs[:, :2], atol=1e-5)
+    np.testing.assert_allclose(buf.rewards[:20, 0], -np.sqrt((next_goal**2).sum(1) + 1e-10), atol=1e-5)
+
+
+def test_predict_sets_a_new_goal_every_c_steps_and_at_episode_start():
+    model = make_model()
+    env = TinyPointEnv()
+    obs, _ = env.reset(seed=0)
+    state, starts = None, np.array([True])
+    subgoals = []
+    for t in range(12):
+        _, state = model.predict(obs[None], state=state, episode_start=starts, deterministic=True)
+        subgoals.append(state[0].copy())
+        assert state[1][0] == t % 5 + 1  # steps since the last goal
+        obs, *_ = env.step(env.action_space.sample())
+        starts = np.array([False])
+    changes = [t for t in range(1, 12) if not np.allclose(subgoals[t], subgoals[t - 1])]
+    assert changes == [5, 10]
+    # an episode start forces a new goal
+    _, state2 = model.predict(obs[None], state=state, episode_start=np.array([True]), deterministic=True)
+    assert state2[1][0] == 1
+
+
+def test_predict_single_and_vectorized_observations():
+    model = make_model()
+    obs = np.zeros(4, dtype=np.float32)
+    action, _state = model.predict(obs, deterministic=True)
+    assert action.shape == (2,)
+    actions, states = model.predict(np.zeros((3, 4), dtype=np.float32), deterministic=True)
+    assert actions.shape == (3, 2) and states[0].shape == (3, 2)
+
+
+def test_evaluate_policy_runs_the_hierarchy():
+    model = make_model(n_envs=2)
+    mean, _ = evaluate_policy(model, model.get_env(), n_eval_episodes=4)
+    assert np.isfinite(mean)
+
+
+def test_same_seed_gives_identical_actions():
+    actions = []
+    for _ in range(2):
+        model = make_model(seed=7)
+        model.learn(150)
+        obs = np.random.default_rng(0).uniform(-3, 3, (8, 4)).astype(np.float32)
+        actions.append(model.predict(obs, deterministic=True)[0])
+    np.testing.assert_array_equal(actions[0], actions[1])
+
+
+def test_save_load_round_trip_with_replay_buffers(tmp_path):
+    model = make_model(n_envs=2)
+    model.learn(200)
+    model.save(tmp_path / "hiro")
+    model.save_replay_buffer(tmp_path / "buffers")
+    loaded = HIRO.load(tmp_path / "hiro", env=model.get_env())
+    loaded.load_replay_buffer(tmp_path / "buffers")
+    obs = np.random.default_rng(1).uniform(-3, 3, (5, 4)).astype(np.float32)
+    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
+    for name in ("policy", "high_policy"):
+        for opt in ("actor", "critic"):
+            a = getattr(getattr(model, name), opt).optimizer.state_dict()
+            b = getattr(getattr(loaded, name), opt).optimizer.state_dict()
+            for key in a["state"]:
+                th.testing.assert_close(a["state"][key]["exp_avg"], b["state"][key]["exp_avg"])
+    assert loaded.replay_buffer.size() == model.replay_buffer.size()
+    np.testing.assert_array_equal(loaded.high_replay_buffer.window_actions, model.high_replay_buffer.window_actions)
+    assert loaded.high_replay_buffer.low_actor is loaded.policy.actor
+    # training resumes from the loaded state
+    loaded.learn(100, reset_num_timesteps=False)
+    assert loaded.num_timesteps >= 300
+
+
+def test_load_without_env_predicts(tmp_path):
+    model = make_model()
+    model.save(tmp_path / "hiro")
+    loaded = HIRO.load(tmp_path / "hiro")
+    obs = np.zeros((1, 4), dtype=np.float32)
+    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
+
+
+def test_checkpoint_callback_saves_both_buffers(tmp_path):
+    model = make_model()
+    model.learn(100, callback=CheckpointCallback(50, str(tmp_path), save_replay_buffer=True))
+    saved = sorted(p.name for p in tmp_path.iterdir())
+    assert any(name.startswith("rl_model_replay_buffer") for name in saved)
+    fresh = make_model()
+    fresh.load_replay_buffer(next(tmp_path.glob("rl_model_replay_buffer_100_steps.pkl")))
+    # as in SB3, the checkpoint at step 100 is taken before that step's transition is stored
+    assert fresh.replay_buffer.size() == 99
+    assert fresh.high_replay_buffer.size() == 100 // 5 - 1
+
+
+def test_explicit_goal_spec_and_presets():
+    env = make_vec_env(TinyPointEnv, n_envs=1)
+    model = HIRO("MlpPolicy", env, goal_space="x", **SMALL)
+    assert model.resolved_goal_spec.goal_indices == (0,)
+    model = HIRO(
+        "MlpPolicy", env, goal_spec={"goal_indices": [1], "goal_half_range": [2.0], "hidden_indices": [2, 3]}, **SMALL
+    )
+    assert model.goal_action_space.shape == (1,)
+    assert model.low_observation_space.shape == (2 + 1,)
+
+
+# ------------------------------------------------------------------ bad input
+class DictObsEnv(TinyPointEnv):
+    def __init__(self):
+        super().__init__()
+        self.observation_space = spaces.Dict({"obs": spaces.Box(-10, 10, (4,))})
+
+
+class DiscreteActionEnv(TinyPointEnv):
+    def __init__(self):
+        super().__init__()
+        self.action_space = spaces.Discrete(3)
+
+
+class UnboundedNoDefaultsEnv(gym.Env):
+    observation_space = spaces.Box(-np.inf, np.inf, (3,), dtype=np.float32)
+    action_space = spaces.Box(-1, 1, (1,), dtype=np.float32)
+
+
+@pytest.mark.parametrize(
+    ("env", "kwargs", "match"),
+    [
+        (DiscreteActionEnv(), {}, "continuous action space.*Discrete"),
+        (DictObsEnv(), {}, "dict observation space, not MlpPolicy"),
+        (
+            TinyPointEnv(),
+            {"goal_spec": {"goal_indices": (0, 9), "goal_half_range": (1, 1)}},
+            r"goal_indices=\(0, 9\).*outside",
+        ),
+        (UnboundedNoDefaultsEnv(), {}, "publishes no HIRO defaults"),
+        (UnboundedNoDefaultsEnv(), {"goal_spec": {"goal_indices": (0,)}}, "unbounded"),
+        (TinyPointEnv(), {"c": 0}, "`c` must be a positive integer, got 0"),
+        (TinyPointEnv(), {"reward_scale": -1.0}, "`reward_scale` must be positive, got -1.0"),
+        (TinyPointEnv(), {"correction": "magic"}, "Unknown correction='magic'; allowed values"),
+        (TinyPointEnv(), {"critic_loss": "l1"}, "Unknown critic_loss='l1'"),
+        (TinyPointEnv(), {"goal_space": "xyz"}, "Unknown goal_space='xyz'"),
+    ],
+)
+def test_bad_input_gets_a_clear_error(env, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        HIRO("MlpPolicy", env, **kwargs)
+
+
+def test_loading_for_other_spaces_is_a_clear_error(tmp_path):
+    model = make_model()
+    model.save(tmp_path / "hiro")
+
+    class OtherEnv(TinyPointEnv):
+        def __init__(self):
+            super().__init__()
+            self.observation_space = spaces.Box(-10.0, 10.0, (6,), dtype=np.float32)
+
+    with pytest.raises(ValueError, match="Observation spaces do not match"):
+        HIRO.load(tmp_path / "hiro", env=make_vec_env(OtherEnv))
+
+
+def test_loading_a_foreign_replay_buffer_is_a_clear_error(tmp_path):
+    from stable_baselines3.common.save_util import save_to_pkl
+
+    save_to_pkl(tmp_path / "td3_buffer.pkl", [1, 2, 3])
+    model = make_model()
+    with pytest.raises(ValueError, match="does not hold HIRO replay buffers"):
+        model.load_replay_buffer(tmp_path / "td3_buffer.pkl")
