@@ -1,0 +1,255 @@
+"""The HIRO navigation envs: an agent (ant, point) in a layout (maze, push, fall) with a navigation task."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.envs.mujoco.mujoco_env import DEFAULT_SIZE
+
+from sb3_hiro_envs.agents import Agent, PointAgent, make_agent
+from sb3_hiro_envs.core import TARGET_RGBA, HIROMujocoEnv, add_markers, cached_model_path, mjcf_to_string
+from sb3_hiro_envs.layouts import CHASM, MAZE_HEIGHT, WALL, Layout, get_layout
+from sb3_hiro_envs.tasks import TASKS, NavigationTask, navigation_reward, target_distance
+
+_FREE, _WALL, _CHASM = 0, 1, 2
+
+
+def build_maze_mjcf(agent: Agent, layout: Layout) -> str:
+    """The MJCF of ``agent`` in ``layout``: the agent's asset plus walls, platform, blocks, camera and markers.
+
+    :param agent: The agent.
+    :param layout: The layout.
+    """
+    size = agent.cell_size
+    tree = agent.load_mjcf(layout.floor_height(size))
+    if layout.blocks:
+        # The release: better contact detection with movable blocks.
+        default_geom = tree.find("./default/geom")
+        assert default_geom is not None
+        default_geom.set("solimp", ".995 .995 .01")
+    worldbody = tree.find("./worldbody")
+    assert worldbody is not None
+    layout.add_to_mjcf(worldbody, size, block_conaffinity=agent.block_conaffinity)
+    add_markers(worldbody, layout.bounds(size), marker_size=0.1 * size)
+    return mjcf_to_string(tree)
+
+
+class MazeEnv(HIROMujocoEnv):
+    """The navigation tasks of HIRO (Nachum et al., 2018): Maze, Push and Fall, for the ant or the point.
+
+    The world is generated from the release's grid (:mod:`sb3_hiro_envs.layouts`): cells 8 wide for the
+    ant, 4 for the point, walls half a cell tall (4 for the ant); the agent starts at the origin.
+
+    - **Maze**: a U-shaped corridor; the target at evaluation is its end, (0, 16).
+    - **Push**: a light red block (slides in x and y) in the corridor; pushing it forward blocks the way
+      to the target (0, 19); it must be pushed aside from the left.
+    - **Fall**: the agent starts on a platform 4 high (top at z = 4), the target (0, 27, 4.5) lies beyond
+      a chasm; the red block (slides in y and z) must be pushed into the chasm, where its top is flush
+      with the platform, to walk across.
+
+    Point versions: the world is half size (cell 4, walls 2), and so are all targets, the target ranges
+    and the success distance (2.5): every number of the tables below times ``cell_size / 8 = 0.5``.
+
+    ## Action Space
+    Ant: ``Box(-30, 30, (8,), float32)``, torques of the 8 hip and ankle motors (gear 1) in the order
+    hip_4, ankle_4, hip_1, ankle_1, hip_2, ankle_2, hip_3, ankle_3.
+    Point: ``Box([-1, -0.25], [1, 0.25], (2,), float32)``: forward speed and turn; each step the heading
+    changes by the turn, and the point moves ``0.2 * speed`` along its new heading (rllab's point, as the
+    release moves it), unless that ends inside a wall cell (the move is then undone).
+
+    ## Observation Space
+    ``Box(-inf, inf, (n,), float64)``; the movable blocks are not observed.
+
+    Ant (n = 32; Fall: 33):
+
+    | Num   | Observation                                           | Unit                     |
+    |-------|-------------------------------------------------------|--------------------------|
+    | 0     | x of the torso                                        | position (m)             |
+    | 1     | y of the torso                                        | position (m)             |
+    | 2     | z of the torso                                        | position (m)             |
+    | 3-6   | orientation of the torso, quaternion w, x, y, z       | -                        |
+    | 7-14  | angles of hip_1, ankle_1, hip_2, ..., hip_4, ankle_4  | angle (rad)              |
+    | 15-17 | velocity of the torso, x, y, z                        | velocity (m/s)           |
+    | 18-20 | angular velocity of the torso                         | angular velocity (rad/s) |
+    | 21-28 | angular velocities of the 8 joints                    | angular velocity (rad/s) |
+    | 29    | time step t times 0.001                               | -                        |
+    | 30-31 | target x, y                                           | position (m)             |
+    | 32    | target z (Fall only)                                  | position (m)             |
+
+    Point (n = 9; Fall: 10):
+
+    | Num | Observation                                   | Unit                     |
+    |-----|-----------------------------------------------|--------------------------|
+    | 0   | x of the point                                | position (m)             |
+    | 1   | y of the point                                | position (m)             |
+    | 2   | heading (yaw)                                 | angle (rad)              |
+    | 3-4 | x, y velocity (the step's displacement / dt)  | velocity (m/s)           |
+    | 5   | yaw rate (the step's turn / dt)               | angular velocity (rad/s) |
+    | 6   | time step t times 0.001                       | -                        |
+    | 7-8 | target x, y                                   | position (m)             |
+    | 9   | target z (Fall only)                          | position (m)             |
+
+    ## Rewards
+    ``-||p - target||_2``, where p is the agent's (x, y) (Fall: (x, y, z)). The ant's z is its torso's
+    centre; the point's is the centre of its ball (0.5 above the floor it moves on: 2.5 in PointFall).
+
+    ``info``: ``distance`` (that L2 distance), ``is_success`` (``distance < 5``, the point: ``< 2.5``;
+    read at the episode's last step this is the paper's success), ``x_position``, ``y_position``
+    (and ``z_position`` for Fall).
+
+    ## Starting State
+    The agent at the origin (ant torso z 0.75, on the Fall platform 4.75). Ant: qpos += U(-0.1, 0.1),
+    qvel += 0.1 N(0, 1), as in the release; point: (x, y, yaw) += U(-0.1, 0.1), velocity 0. Blocks at
+    their cells at rest. The target, per episode:
+
+    | task | training target (``evaluate=False``)     | ``multi_target=True`` (release)      | eval target   |
+    |------|------------------------------------------|--------------------------------------|---------------|
+    | Maze | uniform [-4, 20] x [-4, 20]              | same                                 | (0, 16)       |
+    | Push | (0, 19)                                  | uniform [-16, 16] x [-4, 20]         | (0, 19)       |
+    | Fall | (0, 27, 4.5)                             | uniform [-4, 12] x [-4, 28] x [0, 5] | (0, 27, 4.5)  |
+
+    ## Episode End
+    Never terminates (the paper: the episode does not end when the ant falls); truncated at 500 steps by
+    the registered ``TimeLimit``.
+
+    ## Arguments
+    ``gymnasium.make("AntMaze-v0", evaluate=True)``; the IDs are ``{Ant,Point}{Maze,Push,Fall}-v0``
+    (also registered as ``...HIRO-v0``).
+
+    :param agent: ``"ant"`` or ``"point"``.
+    :param layout: ``"maze"``, ``"push"`` or ``"fall"``.
+    :param evaluate: Use the evaluation target every episode.
+    :param target: A fixed target for every episode (overrides ``evaluate``); 2 values (Fall: 3) in the
+        agent's units, inside the arena.
+    :param multi_target: Draw training targets from the release's uniform "multi" range (Push, Fall)
+        instead of the paper's fixed target.
+    :param reset_noise_scale: Scale of the reset noise (the release: 0.1).
+    :param render_mode: None, ``"human"``, ``"rgb_array"`` or ``"depth_array"``.
+    :param width: Width of rendered images.
+    :param height: Height of rendered images.
+    :param camera_name: Camera for renders; None: ``"top_down"``, showing the whole arena.
+    """
+
+    def __init__(
+        self,
+        agent: str = "ant",
+        layout: str = "maze",
+        evaluate: bool = False,
+        target: tuple[float, ...] | None = None,
+        multi_target: bool = False,
+        reset_noise_scale: float = 0.1,
+        render_mode: str | None = None,
+        width: int = DEFAULT_SIZE,
+        height: int = DEFAULT_SIZE,
+        camera_name: str | None = None,
+    ) -> None:
+        agent_obj = make_agent(agent, reset_noise_scale=reset_noise_scale)
+        self.layout = get_layout(layout)
+        self.task: NavigationTask = TASKS[self.layout.name].scaled(agent_obj.scale)
+        self.evaluate = evaluate
+        self.multi_target = multi_target
+        self._fixed_target = None if target is None else self._check_target(target, agent_obj)
+        self.target = np.array(self.task.eval_target, dtype=np.float64)
+
+        n_obs = agent_obj.obs_dim + 1 + self.task.target_dim
+        observation_space = spaces.Box(low=-np.inf, high=np.inf, shape=(n_obs,), dtype=np.float64)
+        model_path = cached_model_path((agent, self.layout.name), lambda: build_maze_mjcf(agent_obj, self.layout))
+        if isinstance(agent_obj, PointAgent):
+            agent_obj.simulate = bool(self.layout.blocks)
+        floor = self.layout.floor_height(agent_obj.cell_size)
+        super().__init__(agent_obj, model_path, observation_space, floor + 0.05, render_mode, width, height, camera_name)
+
+        self._cells = [[_WALL if c == WALL else _CHASM if c == CHASM else _FREE for c in row] for row in self.layout.grid]
+        self._blocks = [self._block_geometry(name) for name in (b.name for b in self.layout.blocks if b.falling)]
+
+    # ----------------------------------------------------------------------------------------------
+    def _check_target(self, target: tuple[float, ...], agent: Agent) -> np.ndarray:
+        value = np.asarray(target, dtype=np.float64).ravel()
+        dim = self.task.target_dim
+        x_min, x_max, y_min, y_max = self.layout.bounds(agent.cell_size)
+        z_max = 2 * MAZE_HEIGHT * agent.cell_size
+        allowed = f"x in [{x_min:g}, {x_max:g}], y in [{y_min:g}, {y_max:g}]" + (f", z in [0, {z_max:g}]" if dim == 3 else "")
+        if value.shape != (dim,) or not np.all(np.isfinite(value)):
+            raise ValueError(f"target={target!r} must be {dim} finite numbers for layout {self.layout.name!r} ({allowed})")
+        inside = x_min <= value[0] <= x_max and y_min <= value[1] <= y_max and (dim == 2 or 0.0 <= value[2] <= z_max)
+        if not inside:
+            raise ValueError(f"target={target!r} is outside the {agent.name} {self.layout.name!r} arena; allowed: {allowed}")
+        return value
+
+    def _block_geometry(self, name: str) -> tuple[float, float, float, int, int]:
+        """(x, y, half width, qpos address of its y slide, qpos address of its z slide) of a falling block."""
+        model = self.model
+        body = model.body(name)
+        half = float(model.geom(f"{name}_geom").size[0])
+        y_adr = int(model.jnt_qposadr[model.joint(f"{name}_y").id])
+        z_adr = int(model.jnt_qposadr[model.joint(f"{name}_z").id])
+        return float(body.pos[0]), float(body.pos[1]), half, y_adr, z_adr
+
+    def _blocked(self, x: float, y: float) -> bool:
+        """The manual collision check (point): inside a wall cell, off the grid, or over the open chasm."""
+        size = self.agent.cell_size
+        i0, j0 = self.layout.start_cell
+        i = math.floor(y / size + 0.5) + i0
+        j = math.floor(x / size + 0.5) + j0
+        if i < 0 or j < 0 or i >= len(self._cells) or j >= len(self._cells[0]):
+            return True
+        cell = self._cells[i][j]
+        if cell == _FREE:
+            return False
+        if cell == _WALL:
+            return True
+        # The point has no z joint and cannot fall: the chasm is a wall unless a fallen block fills it.
+        depth = self.layout.floor_height(size)
+        qpos = self.data.qpos
+        for bx, by, half, y_adr, z_adr in self._blocks:
+            if qpos[z_adr] < -0.9 * depth and abs(x - bx) <= half and abs(y - (by + qpos[y_adr])) <= half:
+                return False
+        return True
+
+    def _hidden_indices(self) -> tuple[int, ...]:
+        start = self.agent.obs_dim + 1
+        return tuple(range(start, start + self.task.target_dim))
+
+    # ----------------------------------------------------------------------------------------------
+    def _get_obs(self) -> np.ndarray:
+        data = self.data
+        agent = self.agent
+        return np.concatenate((data.qpos[: agent.n_qpos_obs], data.qvel[: agent.n_qvel_obs], (self._t * 0.001,), self.target))
+
+    def _get_info(self) -> dict[str, Any]:
+        position = self.agent.position(self.data)
+        distance = target_distance(position, self.target)
+        info = {
+            "distance": distance,
+            "is_success": distance < self.task.success_distance,
+            "x_position": position[0],
+            "y_position": position[1],
+        }
+        if self.task.target_dim == 3:
+            info["z_position"] = position[2]
+        return info
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        self.agent.step(self.model, self.data, action, self._blocked)
+        self._t += 1
+        info = self._get_info()
+        reward = navigation_reward(info["distance"])
+        if self.render_mode == "human":
+            self.render()
+        return self._get_obs(), reward, False, False, info
+
+    def reset_model(self) -> np.ndarray:
+        self.agent.reset(self.model, self.data, self.init_qpos, self.np_random)
+        if self._fixed_target is not None:
+            self.target = self._fixed_target.copy()
+        else:
+            self.target = self.task.sample_target(self.np_random, evaluate=self.evaluate, multi_target=self.multi_target)
+        self._place_site(self._target_site, self.target, TARGET_RGBA)
+        self._t = 0
+        return self._get_obs()
+
+    def _get_reset_info(self) -> dict[str, Any]:
+        return self._get_info()
