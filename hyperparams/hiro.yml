@@ -1,0 +1,1 @@
+../sb3_hiro/hyperparams/hiro.yml

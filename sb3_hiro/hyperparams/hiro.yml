@@ -1,0 +1,68 @@
+# HIRO (Nachum et al., 2018) hyperparameters for rl-zoo3: `python -m sb3_hiro.train --algo hiro --env <ID>`.
+# One entry per registered task (name and its HIRO alias); no `default` entry on purpose, so an
+# unknown env fails with rl-zoo3's own error. Noise scales are absolute (units of each level's action).
+
+# The paper's settings (the authors' release, hiro_orig): ant torques +-30, goals = the ant's 15 qpos dims.
+AntMaze-v0: &ant
+  n_timesteps: !!float 1e7
+  policy: MlpPolicy
+  goal_space: full
+  c: 10
+  learning_rate: !!float 1e-3         # critics, both levels
+  actor_learning_rate: !!float 1e-4   # actors, both levels
+  buffer_size: 200000
+  high_buffer_size: 200000
+  learning_starts: 2500
+  batch_size: 100
+  tau: 0.005
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 1
+  high_train_freq: 10
+  high_gradient_steps: 1
+  policy_delay: 2
+  target_policy_noise: 0.2
+  target_noise_clip: 0.5
+  exploration_noise: 1.0              # env action units (+-30)
+  high_exploration_noise: 1.0         # goal units (x, y +-10)
+  reward_scale: 0.1
+  correction: sampling
+  n_correction_samples: 8
+  correction_std_scale: 0.5
+  critic_loss: huber
+  policy_kwargs: "dict(net_arch=[300, 300])"
+
+AntMazeHIRO-v0: *ant
+AntPush-v0: *ant
+AntPushHIRO-v0: *ant
+AntFall-v0: *ant
+AntFallHIRO-v0: *ant
+AntGather-v0: *ant
+AntGatherHIRO-v0: *ant
+
+# The point tasks: a CPU-sized starting point (to be tuned by the learning benchmark).
+# Point actions: speed +-1, turn +-0.25; goals: x, y +-5 (the point's mazes have 4 x 4 cells).
+PointMaze-v0: &point
+  n_timesteps: !!float 2e5
+  policy: MlpPolicy
+  goal_space: xy
+  c: 10
+  learning_rate: !!float 1e-3
+  actor_learning_rate: !!float 1e-4
+  buffer_size: 200000
+  high_buffer_size: 200000
+  learning_starts: 1000
+  batch_size: 100
+  tau: 0.005
+  gamma: 0.99
+  exploration_noise: [0.1, 0.025]     # 10 % of the action half-range, per dim
+  high_exploration_noise: 0.5         # 10 % of the goal half-range, as the paper's 1.0 of 10
+  reward_scale: 0.1
+  correction: sampling
+  policy_kwargs: "dict(net_arch=[256, 256])"
+
+PointMazeHIRO-v0: *point
+PointPush-v0: *point
+PointPushHIRO-v0: *point
+PointFall-v0: *point
+PointFallHIRO-v0: *point
