@@ -1,0 +1,215 @@
+"""
+Training throughput of HIRO against SB3's TD3, side by side in one run.
+
+Both algorithms learn on the same env with the same [300, 300] networks and batch size 100,
+alternating (TD3, HIRO, TD3, HIRO, ...) so that both see the same machine load. The speed is env
+steps per second inside ``learn``, after the warm-up. The script also prints where HIRO's time
+goes (env stepping, low-level update, high-level update, correction, the rest of collection) and
+the speed of the batched correction against a loop over candidates.
+
+Usage::
+
+    python benchmarks/throughput.py --env AntMaze-v0 --steps 3000 --repeats 3 --out results/throughput
+
+It writes ``throughput.csv`` (one row per repeat and algorithm) and ``breakdown.csv`` there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import functools
+import os
+import platform
+import resource
+import subprocess
+import time
+from collections import defaultdict
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from stable_baselines3 import TD3
+from stable_baselines3.common.noise import NormalActionNoise
+
+import sb3_hiro  # noqa: F401  (registers the envs)
+from sb3_hiro import HIRO, candidate_log_probs, correction_candidates
+
+#: the release's ant goal spec, for Gymnasium's Ant-v5 with x, y kept in the observation
+ANT_V5_SPEC = {
+    "goal_indices": tuple(range(15)),
+    "goal_half_range": (10, 10, 0.5, 1, 1, 1, 1, 0.5, 0.3, 0.5, 0.3, 0.5, 0.3, 0.5, 0.3),
+    "zeroed_indices": (0, 1),
+}
+
+
+def make_env(env_id: str) -> gym.Env:
+    if env_id == "Ant-v5":
+        return gym.make("Ant-v5", exclude_current_positions_from_observation=False)
+    return gym.make(env_id)
+
+
+class Timers:
+    """Accumulates wall time of wrapped callables by name."""
+
+    def __init__(self) -> None:
+        self.total: dict[str, float] = defaultdict(float)
+
+    def wrap(self, name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
+        @functools.wraps(fn)
+        def timed(*args: Any, **kwargs: Any) -> Any:
+            start = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                self.total[name] += time.perf_counter() - start
+
+        return timed
+
+
+def steps_per_second(model: TD3 | HIRO, warmup: int, steps: int) -> float:
+    model.learn(warmup)
+    start = time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False)
+    return steps / (time.perf_counter() - start)
+
+
+def make_td3(env_id: str, warmup: int, seed: int) -> TD3:
+    env = make_env(env_id)
+    n_actions = env.action_space.shape[0]
+    return TD3(
+        "MlpPolicy",
+        env,
+        batch_size=100,
+        learning_starts=warmup,
+        buffer_size=200_000,
+        policy_kwargs=dict(net_arch=[300, 300]),
+        action_noise=NormalActionNoise(np.zeros(n_actions), 0.1 * np.ones(n_actions)),
+        seed=seed,
+    )
+
+
+def make_hiro(env_id: str, warmup: int, seed: int, **kwargs: Any) -> HIRO:
+    spec = ANT_V5_SPEC if env_id == "Ant-v5" else None
+    return HIRO("MlpPolicy", make_env(env_id), goal_spec=spec, learning_starts=warmup, seed=seed, **kwargs)
+
+
+def hiro_breakdown(env_id: str, warmup: int, steps: int, seed: int) -> dict[str, float]:
+    """Seconds per 1,000 env steps in each part of HIRO's training loop."""
+    model = make_hiro(env_id, warmup, seed)
+    model.learn(warmup)
+    timers = Timers()
+    env = model.get_env()
+    assert env is not None
+    env.step = timers.wrap("env step", env.step)  # type: ignore[method-assign]
+    update = model._td3_update
+
+    def timed_update(policy, *args, **kwargs):
+        name = "low-level update" if policy is model.policy else "high-level update (without correction)"
+        return timers.wrap(name, update)(policy, *args, **kwargs)
+
+    model._td3_update = timed_update  # type: ignore[method-assign]
+    buffer = model.high_replay_buffer
+    buffer.sample = timers.wrap("high-level sample (with correction)", buffer.sample)  # type: ignore[method-assign]
+    buffer.correct_goals = timers.wrap("correction", buffer.correct_goals)  # type: ignore[method-assign]
+    model.replay_buffer.sample = timers.wrap("low-level sample", model.replay_buffer.sample)  # type: ignore[method-assign]
+    start = time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False)
+    total = time.perf_counter() - start
+    parts = dict(timers.total)
+    parts["high-level update (without correction)"] += parts.pop("high-level sample (with correction)") - parts["correction"]
+    parts["collection and other overhead"] = total - sum(parts.values())
+    return {name: 1000 * value / steps for name, value in parts.items()} | {"total": 1000 * total / steps}
+
+
+def correction_loop_ratio(model: HIRO, batch_size: int = 100, repeats: int = 5) -> tuple[float, float]:
+    """Seconds per correction of a batch: the batched call, and a loop over the 10 candidates."""
+    buffer = model.high_replay_buffer
+    inds = np.random.randint(0, buffer.size(), size=batch_size)
+    window_obs = buffer.to_torch(buffer.window_observations[inds])
+    low_states, goal_dims = buffer.low_input.state(window_obs), buffer.low_input.goal_dims(window_obs)
+    actions = buffer.to_torch(buffer.window_actions[inds])
+    lengths = buffer.to_torch(buffer.window_lengths[inds])
+    final = buffer.low_input.goal_dims(buffer.to_torch(buffer.next_observations[inds, 0]))
+    goals = buffer.to_torch(buffer.actions[inds, 0])
+    half = buffer.to_torch(buffer.goal_spec.half_range)
+    candidates = correction_candidates(goals, final - goal_dims[:, 0], half)
+    actor = model.policy.actor
+
+    def batched() -> None:
+        with th.no_grad():
+            candidate_log_probs(actor, low_states, goal_dims, actions, lengths, candidates)
+
+    def looped() -> None:
+        with th.no_grad():
+            for k in range(len(candidates)):
+                candidate_log_probs(actor, low_states, goal_dims, actions, lengths, candidates[k : k + 1])
+
+    results = []
+    for fn in (batched, looped):
+        fn()
+        start = time.perf_counter()
+        for _ in range(repeats):
+            fn()
+        results.append((time.perf_counter() - start) / repeats)
+    return results[0], results[1]
+
+
+def git_commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--env", default="AntMaze-v0", help="env ID (Ant-v5 uses the release's ant goal spec)")
+    parser.add_argument("--steps", type=int, default=3000, help="timed env steps per run, after the warm-up")
+    parser.add_argument("--warmup", type=int, default=2500, help="warm-up steps (learning_starts) of both algorithms")
+    parser.add_argument("--repeats", type=int, default=3, help="alternating runs of each algorithm")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    parser.add_argument("--out", default="results/throughput", help="output folder")
+    args = parser.parse_args()
+    th.set_num_threads(args.threads)
+    os.makedirs(args.out, exist_ok=True)
+    print(f"commit {git_commit()}, {platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {th.__version__}")
+    print(f"env {args.env}, {args.steps} timed steps after {args.warmup} warm-up steps, {args.threads} torch thread(s)")
+
+    rows = []
+    for repeat in range(args.repeats):
+        td3 = steps_per_second(make_td3(args.env, args.warmup, repeat), args.warmup, args.steps)
+        model = make_hiro(args.env, args.warmup, repeat)
+        hiro = steps_per_second(model, args.warmup, args.steps)
+        rows.append({"repeat": repeat, "td3_steps_per_s": round(td3, 1), "hiro_steps_per_s": round(hiro, 1)})
+        print(f"repeat {repeat}: TD3 {td3:.1f} steps/s, HIRO {hiro:.1f} steps/s, ratio HIRO/TD3 {hiro / td3:.2f}", flush=True)
+    td3s, hiros = np.array([r["td3_steps_per_s"] for r in rows]), np.array([r["hiro_steps_per_s"] for r in rows])
+    print(f"mean: TD3 {td3s.mean():.1f}, HIRO {hiros.mean():.1f}, ratio {np.mean(hiros / td3s):.2f} (min {np.min(hiros / td3s):.2f})")
+    with open(os.path.join(args.out, "throughput.csv"), "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+    breakdown = hiro_breakdown(args.env, args.warmup, args.steps, seed=0)
+    total = breakdown.pop("total")
+    print(f"HIRO time per 1,000 env steps: {total:.0f} ms")
+    for name, ms in sorted(breakdown.items(), key=lambda kv: -kv[1]):
+        print(f"  {name:42s} {ms:7.0f} ms  {100 * ms / total:5.1f}%")
+    with open(os.path.join(args.out, "breakdown.csv"), "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow(["part", "ms_per_1000_steps", "share"])
+        for name, ms in breakdown.items():
+            writer.writerow([name, round(ms, 1), round(ms / total, 3)])
+
+    batched, looped = correction_loop_ratio(model)
+    print(
+        f"correction of a batch of 100 windows: batched {1000 * batched:.1f} ms, loop over candidates "
+        f"{1000 * looped:.1f} ms (batched is {looped / batched:.1f}x faster)"
+    )
+    print(f"peak RSS of this process: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
+
+
+if __name__ == "__main__":
+    main()
