@@ -16,6 +16,9 @@ from typing import Any
 import mujoco
 import numpy as np
 
+#: The manual collision check ``blocked(x, y, new_x, new_y)`` that an env gives a kinematic agent.
+CollisionCheck = Callable[[float, float, float, float], bool]
+
 ASSETS_DIR = os.path.join(os.path.dirname(__file__), "assets")
 
 #: The ant's goal half ranges of the release (``hiro_orig``): x, y 10; z 0.5; quaternion 1 x4;
@@ -36,8 +39,6 @@ class Agent:
 
     #: Height of the torso body above the floor at the start.
     start_height: float = 0.0
-    #: ``conaffinity`` that the movable blocks need for this agent to collide with them.
-    block_conaffinity: int = 1
     #: Whether the agent moves without MuJoCo's dynamics (then renders need an explicit ``mj_forward``).
     kinematic: bool = False
 
@@ -50,6 +51,8 @@ class Agent:
         self.n_qpos_obs = n_qpos_obs
         self.n_qvel_obs = n_qvel_obs
         self.reset_noise_scale = reset_noise_scale
+        #: Height of the surface the agent starts on (set by the env: 4 on the ant's Fall platform).
+        self.floor_height = 0.0
 
     @property
     def scale(self) -> float:
@@ -86,15 +89,14 @@ class Agent:
         """
         raise NotImplementedError
 
-    def step(
-        self, model: mujoco.MjModel, data: mujoco.MjData, action: np.ndarray, blocked: Callable[[float, float], bool]
-    ) -> None:
+    def step(self, model: mujoco.MjModel, data: mujoco.MjData, action: np.ndarray, blocked: CollisionCheck) -> None:
         """Advance the simulation by one env step.
 
         :param model: The MuJoCo model.
         :param data: The MuJoCo data, written in place.
         :param action: The action.
-        :param blocked: Whether the agent may not stand at (x, y) (the manual collision check).
+        :param blocked: The manual collision check ``blocked(x, y, new_x, new_y)`` of a kinematic agent:
+            whether its move from (x, y) to (new_x, new_y) is stopped (it may push a movable block).
         """
         raise NotImplementedError
 
@@ -148,9 +150,7 @@ class AntAgent(Agent):
         data.qvel[:] = qvel
         mujoco.mj_forward(model, data)
 
-    def step(
-        self, model: mujoco.MjModel, data: mujoco.MjData, action: np.ndarray, blocked: Callable[[float, float], bool]
-    ) -> None:
+    def step(self, model: mujoco.MjModel, data: mujoco.MjData, action: np.ndarray, blocked: CollisionCheck) -> None:
         # Walls stop the ant physically; ``blocked`` is not needed.
         data.ctrl[:] = action
         mujoco.mj_step(model, data, nstep=self.frame_skip)
@@ -169,9 +169,9 @@ class PointAgent(Agent):
 
     Each step: ``yaw += turn``; ``(x, y) += 0.2 * speed * (cos yaw, sin yaw)`` (the release's ``PointEnv``
     scales the forward action by 0.2); the move of (x, y) is undone when it ends inside a wall cell (the
-    release's ``manual_collision``). The MuJoCo model is only stepped (``frame_skip=1``, timestep 0.02) when
-    the layout has movable blocks, so the point can push them; the point itself touches nothing but the
-    blocks (walls are the manual check's job, it has no z joint). Observed: ``qpos[:3]`` (x, y, yaw) and
+    release's ``manual_collision``). MuJoCo is never stepped (dt = timestep 0.02, ``frame_skip=1``): movable
+    blocks are pushed kinematically by the env's collision check (see ``MazeEnv``), since a teleported
+    point passes through a light block before MuJoCo's soft contacts move it. Observed: ``qpos[:3]`` (x, y, yaw) and
     ``qvel[:3]``, which here is the step's displacement over dt (the point has no dynamics of its own).
 
     :param reset_noise_scale: Reset noise: (x, y, yaw) += U(-scale, scale); the velocity starts at 0.
@@ -180,20 +180,16 @@ class PointAgent(Agent):
     #: The release's scaling of the forward action.
     SPEED_SCALE = 0.2
     start_height = 0.0
-    block_conaffinity = 3
     kinematic = True
 
     def __init__(self, reset_noise_scale: float = 0.1) -> None:
         super().__init__("point", cell_size=4.0, frame_skip=1, n_qpos_obs=3, n_qvel_obs=3, reset_noise_scale=reset_noise_scale)
-        #: Whether ``step`` runs MuJoCo (set by the env when its layout has movable blocks).
-        self.simulate = False
 
     def load_mjcf(self, floor_height: float) -> ET.ElementTree:
         tree = super().load_mjcf(floor_height)
-        self._z = floor_height + 0.5
-        # Collision bit 2 only: the point touches the movable blocks (conaffinity 3), not floor, platform or walls.
+        # The point moves kinematically: its geoms take part in no MuJoCo collision.
         for geom in tree.findall(".//body[@name='torso']/geom"):
-            geom.set("contype", "2")
+            geom.set("contype", "0")
             geom.set("conaffinity", "0")
         return tree
 
@@ -208,12 +204,8 @@ class PointAgent(Agent):
         qpos[:3] += np_random.uniform(low=-scale, high=scale, size=3)
         data.qpos[:] = qpos
         data.qvel[:] = 0.0
-        if self.simulate:
-            mujoco.mj_forward(model, data)
 
-    def step(
-        self, model: mujoco.MjModel, data: mujoco.MjData, action: np.ndarray, blocked: Callable[[float, float], bool]
-    ) -> None:
+    def step(self, model: mujoco.MjModel, data: mujoco.MjData, action: np.ndarray, blocked: CollisionCheck) -> None:
         qpos = data.qpos
         x, y, yaw = float(qpos[0]), float(qpos[1]), float(qpos[2])
         speed = self.SPEED_SCALE * min(max(float(action[0]), -1.0), 1.0)
@@ -221,29 +213,20 @@ class PointAgent(Agent):
         new_yaw = yaw + turn
         new_x = min(max(x + speed * math.cos(new_yaw), -100.0), 100.0)
         new_y = min(max(y + speed * math.sin(new_yaw), -100.0), 100.0)
-        if blocked(new_x, new_y):
+        if blocked(x, y, new_x, new_y):
             new_x, new_y = x, y
         qpos[0], qpos[1], qpos[2] = new_x, new_y, new_yaw
-        if self.simulate:
-            # Let the contacts push the blocks (and the point back); the point keeps no velocity of its own.
-            data.qvel[:3] = 0.0
-            mujoco.mj_step(model, data, nstep=self.frame_skip)
-            if blocked(float(qpos[0]), float(qpos[1])):
-                qpos[0], qpos[1] = new_x, new_y
-            qpos[2] = new_yaw
         dt = model.opt.timestep * self.frame_skip
         qvel = data.qvel
-        qvel[0], qvel[1], qvel[2] = (qpos[0] - x) / dt, (qpos[1] - y) / dt, turn / dt
+        qvel[0], qvel[1], qvel[2] = (new_x - x) / dt, (new_y - y) / dt, turn / dt
 
     def position(self, data: mujoco.MjData) -> tuple[float, float, float]:
         # z: height of the ball's centre (0.5 above the torso body's origin).
         qpos = data.qpos
-        return float(qpos[0]), float(qpos[1]), self._z
+        return float(qpos[0]), float(qpos[1]), self.floor_height + 0.5
 
     def yaw(self, data: mujoco.MjData) -> float:
         return float(data.qpos[2])
-
-    _z: float = 0.5
 
 
 AGENTS: dict[str, type[Agent]] = {"ant": AntAgent, "point": PointAgent}

@@ -119,6 +119,8 @@ class HIROMujocoEnv(MujocoEnv):
     :param camera_name: Camera for renders; None: the top-down camera showing the whole arena.
     """
 
+    metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES)}
+
     def __init__(
         self,
         agent: Agent,
@@ -149,6 +151,8 @@ class HIROMujocoEnv(MujocoEnv):
         assert abs(self.dt - dt) < 1e-9, f"unexpected timestep {self.model.opt.timestep}"
         self._target_site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, TARGET_SITE)
         self._subgoal_site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, SUBGOAL_SITE)
+        # Markers are moved through model.site_pos: MuJoCo must not treat them as sitting on their body's frame.
+        self.model.site_sameframe[:] = 0
 
     @property
     def hiro_goal_spec(self) -> dict[str, Any]:
@@ -192,7 +196,7 @@ class HIROMujocoEnv(MujocoEnv):
         self._place_site(self._subgoal_site, position, SUBGOAL_RGBA)
 
     def render(self) -> Any:
-        """Render a frame (as :meth:`MujocoEnv.render`); a kinematic agent's world is brought up to date first."""
-        if self.agent.kinematic:
-            mujoco.mj_forward(self.model, self.data)
+        """Render a frame (as :meth:`MujocoEnv.render`), with positions (and moved markers) brought up to date."""
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)
         return super().render()

@@ -212,10 +212,10 @@ class GatherEnv(HIROMujocoEnv):
         start = self.agent.obs_dim + 1
         return tuple(range(start, start + 2 * self.n_bins))
 
-    def _blocked(self, x: float, y: float) -> bool:
+    def _blocked(self, x: float, y: float, new_x: float, new_y: float) -> bool:
         # The manual collision check of a kinematic agent: the inner faces of the walls.
         inner = self._wall - 0.5
-        return not (-inner < x < inner and -inner < y < inner)
+        return not (-inner < new_x < inner and -inner < new_y < inner)
 
     def _place_objects(self) -> None:
         half = int(self.activity_range // 2)

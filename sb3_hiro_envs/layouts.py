@@ -145,12 +145,11 @@ class Layout:
         """
         return MAZE_HEIGHT * size if self.elevated else 0.0
 
-    def add_to_mjcf(self, worldbody: ET.Element, size: float, block_conaffinity: int = 1) -> None:
+    def add_to_mjcf(self, worldbody: ET.Element, size: float) -> None:
         """Add the walls, the platform and the movable blocks to an MJCF ``worldbody``, as the release does.
 
         :param worldbody: The ``worldbody`` element of the agent's MJCF.
         :param size: Cell size.
-        :param block_conaffinity: ``conaffinity`` of the movable blocks (the point collides with them through bit 2).
         """
         height = MAZE_HEIGHT * size
         offset = self.floor_height(size)
@@ -179,11 +178,9 @@ class Layout:
                         rgba="0.4 0.4 0.4 1",
                     )
         for block in self.blocks:
-            self._add_block(worldbody, block, size, height, offset, block_conaffinity)
+            self._add_block(worldbody, block, size, height, offset)
 
-    def _add_block(
-        self, worldbody: ET.Element, block: MovableBlock, size: float, height: float, offset: float, conaffinity: int
-    ) -> None:
+    def _add_block(self, worldbody: ET.Element, block: MovableBlock, size: float, height: float, offset: float) -> None:
         # The release shrinks a falling block to 0.99 of the cell so that it drops through the gap.
         shrink = 0.99 if block.falling else 1.0
         x, y = self.cell_center(*block.cell, size)
@@ -197,7 +194,7 @@ class Layout:
             size=f"{0.5 * size * shrink:g} {0.5 * size * shrink:g} {height / 2:g}",
             mass="0.001" if block.falling else "0.0002",
             contype="1",
-            conaffinity=str(conaffinity),
+            conaffinity="1",
             rgba="0.9 0.1 0.1 1",
         )
         for axis in block.axes:

@@ -5,11 +5,12 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import mujoco
 import numpy as np
 from gymnasium import spaces
 from gymnasium.envs.mujoco.mujoco_env import DEFAULT_SIZE
 
-from sb3_hiro_envs.agents import Agent, PointAgent, make_agent
+from sb3_hiro_envs.agents import Agent, make_agent
 from sb3_hiro_envs.core import TARGET_RGBA, HIROMujocoEnv, add_markers, cached_model_path, mjcf_to_string
 from sb3_hiro_envs.layouts import CHASM, MAZE_HEIGHT, WALL, Layout, get_layout
 from sb3_hiro_envs.tasks import TASKS, NavigationTask, navigation_reward, target_distance
@@ -32,9 +33,59 @@ def build_maze_mjcf(agent: Agent, layout: Layout) -> str:
         default_geom.set("solimp", ".995 .995 .01")
     worldbody = tree.find("./worldbody")
     assert worldbody is not None
-    layout.add_to_mjcf(worldbody, size, block_conaffinity=agent.block_conaffinity)
+    layout.add_to_mjcf(worldbody, size)
     add_markers(worldbody, layout.bounds(size), marker_size=0.1 * size)
     return mjcf_to_string(tree)
+
+
+class _KinematicBlock:
+    """A movable block as the point's collision check sees it: its footprint and slide joints.
+
+    :param x: x of the block's body at rest.
+    :param y: y of the block's body at rest.
+    :param half: Half width of the block.
+    :param qpos_adr: qpos address of its x, y and z slides (-1 where it has none).
+    :param ranges: (low, high) of each slide (infinite where unlimited).
+    """
+
+    def __init__(
+        self, x: float, y: float, half: float, qpos_adr: tuple[int, int, int], ranges: tuple[tuple[float, float], ...]
+    ) -> None:
+        self.x, self.y, self.half, self.qpos_adr, self.ranges = x, y, half, qpos_adr, ranges
+
+    @classmethod
+    def from_model(cls, model: mujoco.MjModel, name: str) -> _KinematicBlock:
+        """Read the block called ``name`` from the model.
+
+        :param model: The MuJoCo model.
+        :param name: Body name of the block.
+        """
+        adr, ranges = [-1, -1, -1], [(-math.inf, math.inf)] * 3
+        for axis, letter in enumerate("xyz"):
+            joint = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, f"{name}_{letter}")
+            if joint >= 0:
+                adr[axis] = int(model.jnt_qposadr[joint])
+                if model.jnt_limited[joint]:
+                    ranges[axis] = (float(model.jnt_range[joint, 0]), float(model.jnt_range[joint, 1]))
+        body = model.body(name)
+        half = float(model.geom(f"{name}_geom").size[0])
+        return cls(float(body.pos[0]), float(body.pos[1]), half, (adr[0], adr[1], adr[2]), tuple(ranges))
+
+    def center(self, qpos: np.ndarray) -> tuple[float, float]:
+        """Current (x, y) of the block's centre."""
+        x_adr, y_adr, _ = self.qpos_adr
+        return self.x + (qpos[x_adr] if x_adr >= 0 else 0.0), self.y + (qpos[y_adr] if y_adr >= 0 else 0.0)
+
+    def fallen(self, qpos: np.ndarray) -> bool:
+        """Whether the block has dropped into the chasm."""
+        z_adr = self.qpos_adr[2]
+        return z_adr >= 0 and qpos[z_adr] < 0.9 * self.ranges[2][0]
+
+    def covers(self, qpos: np.ndarray, x: float, y: float) -> bool:
+        """Whether (x, y) lies on the block's footprint, widened to bridge the gaps left by its 0.99 shrink."""
+        cx, cy = self.center(qpos)
+        reach = self.half / 0.99 + 0.05
+        return abs(x - cx) <= reach and abs(y - cy) <= reach
 
 
 class MazeEnv(HIROMujocoEnv):
@@ -157,13 +208,12 @@ class MazeEnv(HIROMujocoEnv):
         n_obs = agent_obj.obs_dim + 1 + self.task.target_dim
         observation_space = spaces.Box(low=-np.inf, high=np.inf, shape=(n_obs,), dtype=np.float64)
         model_path = cached_model_path((agent, self.layout.name), lambda: build_maze_mjcf(agent_obj, self.layout))
-        if isinstance(agent_obj, PointAgent):
-            agent_obj.simulate = bool(self.layout.blocks)
         floor = self.layout.floor_height(agent_obj.cell_size)
+        agent_obj.floor_height = floor
         super().__init__(agent_obj, model_path, observation_space, floor + 0.05, render_mode, width, height, camera_name)
 
         self._cells = [[_WALL if c == WALL else _CHASM if c == CHASM else _FREE for c in row] for row in self.layout.grid]
-        self._blocks = [self._block_geometry(name) for name in (b.name for b in self.layout.blocks if b.falling)]
+        self._blocks = [_KinematicBlock.from_model(self.model, block.name) for block in self.layout.blocks]
 
     # ----------------------------------------------------------------------------------------------
     def _check_target(self, target: tuple[float, ...], agent: Agent) -> np.ndarray:
@@ -179,35 +229,66 @@ class MazeEnv(HIROMujocoEnv):
             raise ValueError(f"target={target!r} is outside the {agent.name} {self.layout.name!r} arena; allowed: {allowed}")
         return value
 
-    def _block_geometry(self, name: str) -> tuple[float, float, float, int, int]:
-        """(x, y, half width, qpos address of its y slide, qpos address of its z slide) of a falling block."""
-        model = self.model
-        body = model.body(name)
-        half = float(model.geom(f"{name}_geom").size[0])
-        y_adr = int(model.jnt_qposadr[model.joint(f"{name}_y").id])
-        z_adr = int(model.jnt_qposadr[model.joint(f"{name}_z").id])
-        return float(body.pos[0]), float(body.pos[1]), half, y_adr, z_adr
-
-    def _blocked(self, x: float, y: float) -> bool:
-        """The manual collision check (point): inside a wall cell, off the grid, or over the open chasm."""
+    def _cell_code(self, x: float, y: float) -> int:
+        """:data:`_FREE`, :data:`_WALL` or :data:`_CHASM` at (x, y); off the grid counts as wall."""
         size = self.agent.cell_size
         i0, j0 = self.layout.start_cell
         i = math.floor(y / size + 0.5) + i0
         j = math.floor(x / size + 0.5) + j0
         if i < 0 or j < 0 or i >= len(self._cells) or j >= len(self._cells[0]):
+            return _WALL
+        return self._cells[i][j]
+
+    def _blocked(self, x: float, y: float, new_x: float, new_y: float) -> bool:
+        """The manual collision check of a kinematic agent (the point), moving from (x, y) to (new_x, new_y).
+
+        As the release: the move is stopped when it ends inside a wall cell. Movable blocks, which the
+        point cannot push through MuJoCo, are pushed kinematically: a block the point walks into is moved
+        along the larger component of the move (if it slides that way) so that its face stays at the
+        point's centre, without entering a wall or passing its joint range; when it cannot move (far
+        enough), the point stops. A falling block whose footprint lies over the chasm drops into it (top
+        flush with the platform) and is then floor. The point has no z joint and cannot fall: the chasm
+        stops it like a wall, except where a fallen block fills it.
+        """
+        code = self._cell_code(new_x, new_y)
+        if code == _WALL:
             return True
-        cell = self._cells[i][j]
-        if cell == _FREE:
-            return False
-        if cell == _WALL:
-            return True
-        # The point has no z joint and cannot fall: the chasm is a wall unless a fallen block fills it.
-        depth = self.layout.floor_height(size)
         qpos = self.data.qpos
-        for bx, by, half, y_adr, z_adr in self._blocks:
-            if qpos[z_adr] < -0.9 * depth and abs(x - bx) <= half and abs(y - (by + qpos[y_adr])) <= half:
-                return False
-        return True
+        for block in self._blocks:
+            if block.fallen(qpos):
+                continue
+            cx, cy = block.center(qpos)
+            if abs(new_x - cx) < block.half and abs(new_y - cy) < block.half:
+                if not self._push(block, new_x - x, new_y - y, new_x, new_y):
+                    return True
+        if code == _CHASM:
+            return not any(block.fallen(qpos) and block.covers(qpos, new_x, new_y) for block in self._blocks)
+        return False
+
+    def _push(self, block: _KinematicBlock, dx: float, dy: float, new_x: float, new_y: float) -> bool:
+        """Push ``block`` out of the point's way; whether the point may complete its move."""
+        qpos = self.data.qpos
+        axis = 0 if abs(dx) >= abs(dy) else 1
+        move = (dx, dy)[axis]
+        adr = block.qpos_adr[axis]
+        if adr < 0 or move == 0.0:
+            return False
+        center = block.center(qpos)
+        face = center[axis] - math.copysign(block.half, move)
+        wanted = qpos[adr] + (new_x, new_y)[axis] - face
+        low, high = block.ranges[axis]
+        offset = min(max(wanted, low), high)
+        shifted = list(center)
+        shifted[axis] += offset - qpos[adr]
+        inner = block.half - 1e-6
+        corners = [(shifted[0] + sx * inner, shifted[1] + sy * inner) for sx in (-1, 1) for sy in (-1, 1)]
+        codes = [self._cell_code(cx, cy) for cx, cy in corners]
+        if _WALL in codes:
+            return False
+        qpos[adr] = offset
+        if block.qpos_adr[2] >= 0 and all(code == _CHASM for code in codes):
+            qpos[block.qpos_adr[2]] = block.ranges[2][0]
+        return offset == wanted
 
     def _hidden_indices(self) -> tuple[int, ...]:
         start = self.agent.obs_dim + 1

@@ -1,0 +1,349 @@
+"""Tests of sb3_hiro_envs: API conformance, determinism, geometry, physics of Push and Fall, targets, Gather."""
+
+from __future__ import annotations
+
+import os
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import sb3_hiro_envs
+from sb3_hiro_envs.gather_env import APPLE, BOMB, GatherEnv, sensor_readings
+from sb3_hiro_envs.maze_env import MazeEnv
+
+ALL_IDS = sb3_hiro_envs.env_ids()
+BASE_IDS = [env_id for env_id in ALL_IDS if "HIRO" not in env_id]
+# Style advice of the checker, true of Gymnasium's own MuJoCo envs too: +-30 torques (the release's ant)
+# and unbounded observations.
+EXPECTED_WARNINGS = ("symmetric and normalized space", "is -infinity", "is infinity")
+
+
+def _zero_steps(env: MazeEnv, n: int) -> None:
+    for _ in range(n):
+        env.step(np.zeros(env.action_space.shape))
+
+
+@pytest.mark.parametrize("env_id", ALL_IDS)
+def test_check_env_passes_on_every_id(env_id: str) -> None:
+    env = gym.make(env_id)
+    assert env.spec is not None and env.spec.max_episode_steps == 500
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped, skip_render_check=True)
+    unexpected = [str(w.message) for w in caught if not any(text in str(w.message) for text in EXPECTED_WARNINGS)]
+    assert unexpected == []
+    env.close()
+
+
+def test_hiro_ids_share_the_spec_of_the_plain_ids() -> None:
+    for env_id in BASE_IDS:
+        plain, hiro = gym.spec(env_id), gym.spec(env_id.replace("-v0", "HIRO-v0"))
+        assert (plain.entry_point, plain.kwargs, plain.max_episode_steps) == (
+            hiro.entry_point,
+            hiro.kwargs,
+            hiro.max_episode_steps,
+        )
+
+
+@pytest.mark.parametrize("env_id", BASE_IDS)
+def test_seeding_is_deterministic(env_id: str) -> None:
+    def rollout(seed: int) -> np.ndarray:
+        env = gym.make(env_id)
+        obs, _ = env.reset(seed=seed)
+        env.action_space.seed(seed)
+        observations = [obs]
+        for _ in range(20):
+            observations.append(env.step(env.action_space.sample())[0])
+        return np.array(observations)
+
+    np.testing.assert_array_equal(rollout(3), rollout(3))
+    assert not np.array_equal(rollout(3), rollout(4))
+
+
+@pytest.mark.parametrize(
+    ("env_id", "n_obs"),
+    [("AntMaze-v0", 32), ("AntFall-v0", 33), ("PointMaze-v0", 9), ("PointFall-v0", 10), ("AntGather-v0", 50)],
+)
+def test_observation_layout(env_id: str, n_obs: int) -> None:
+    env = gym.make(env_id)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (n_obs,) == env.observation_space.shape
+    unwrapped = env.unwrapped
+    n_agent = unwrapped.agent.obs_dim
+    n_qpos, n_qvel = unwrapped.agent.n_qpos_obs, unwrapped.agent.n_qvel_obs
+    np.testing.assert_array_equal(obs[:n_qpos], unwrapped.data.qpos[:n_qpos])
+    np.testing.assert_array_equal(obs[n_qpos:n_agent], unwrapped.data.qvel[:n_qvel])
+    assert n_qpos == (15 if env_id.startswith("Ant") else 3)
+    obs, *_ = env.step(env.action_space.sample())
+    assert obs[n_agent] == pytest.approx(0.001)  # t * 0.001 after one step
+    if "Gather" not in env_id:
+        np.testing.assert_array_equal(obs[n_agent + 1 :], unwrapped.target)
+
+
+@pytest.mark.parametrize("env_id", ["AntMaze-v0", "AntPush-v0", "AntFall-v0", "PointMaze-v0", "PointPush-v0", "PointFall-v0"])
+def test_random_rollouts_never_end_inside_a_wall(env_id: str) -> None:
+    env = gym.make(env_id)
+    layout, size = env.unwrapped.layout, env.unwrapped.agent.cell_size
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    n_steps = 600 if env_id.startswith("Ant") else 5000
+    for _ in range(n_steps):
+        obs, _, _, truncated, info = env.step(env.action_space.sample())
+        i, j = layout.cell_of(info["x_position"], info["y_position"], size)
+        assert 0 <= i < layout.shape[0] and 0 <= j < layout.shape[1]
+        assert not layout.wall_mask[i, j], (info["x_position"], info["y_position"])
+        assert np.all(np.isfinite(obs))
+        if truncated:
+            env.reset()
+
+
+def test_ant_stands_under_zero_action_and_survives_random_torques() -> None:
+    env = MazeEnv("ant", "maze")
+    env.reset(seed=0)
+    _zero_steps(env, 100)
+    assert 0.4 < env.data.qpos[2] < 0.8
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    for _ in range(300):
+        obs, *_ = env.step(env.action_space.sample())
+        assert 0.2 < obs[2] < 1.5 and np.abs(obs[15:29]).max() < 50
+
+
+def test_ant_push_block_moves_when_pushed_and_blocks_the_corridor() -> None:
+    env = MazeEnv("ant", "push")
+    env.reset(seed=0)
+    qpos, qvel = env.data.qpos.copy(), np.zeros(env.model.nv)
+    # The block (cell (2, 2), centre (0, 8)) slides in x (qpos[15]) and y (qpos[16]); run the ant into it along +y.
+    qpos[:3], qpos[15:] = (0.0, 2.8, 0.75), 0.0
+    qvel[1] = 6.0
+    env.set_state(qpos, qvel)
+    _zero_steps(env, 30)
+    assert env.data.qpos[16] > 0.2
+    # Pushed forward into the corridor cell (3, 2), the block seals the way to the target (0, 19).
+    qpos, qvel = env.data.qpos.copy(), np.zeros(env.model.nv)
+    qpos[:3], qpos[15:] = (0.0, 8.0, 0.75), (0.0, 8.0)
+    env.set_state(qpos, qvel)
+    torso = env.model.body("torso").id
+    for _ in range(60):
+        env.data.xfrc_applied[torso, 1] = 20.0  # shove the ant (mass 0.9) towards the target
+        env.step(np.zeros(8))
+    assert env.data.qpos[1] < 12.5  # held at the block's face, y = 12
+    assert env.data.qpos[16] < 8.5  # which the wall cell (4, 2) holds
+
+
+def test_point_push_block_moves_when_pushed_and_blocks_the_corridor() -> None:
+    env = MazeEnv("point", "push")
+    env.reset(seed=0)
+    env.data.qpos[:3] = (0.0, 1.0, np.pi / 2)  # below the block (centre (0, 4), half 2), facing +y
+    for _ in range(40):
+        env.step(np.array([1.0, 0.0]))
+    # The block went forward until the wall cell (4, 2) stopped it: it now fills the corridor to the target.
+    assert env.data.qpos[4] > 2.5
+    assert env.data.qpos[1] < 6.5
+    assert env.unwrapped._blocked(0.0, 5.0, 0.0, 9.0)
+
+
+def test_ant_fall_starts_on_the_platform_and_falls_into_the_chasm() -> None:
+    env = MazeEnv("ant", "fall")
+    env.reset(seed=0)
+    assert env.data.qpos[2] == pytest.approx(4.75, abs=0.1)
+    _zero_steps(env, 50)
+    assert 4.3 < env.data.qpos[2] < 4.9  # stands on the platform
+    qpos, qvel = env.data.qpos.copy(), np.zeros(env.model.nv)
+    qpos[:3] = (0.0, 16.0, 4.75)  # over the chasm cell (3, 1)
+    env.set_state(qpos, qvel)
+    _zero_steps(env, 30)
+    assert env.data.qpos[2] < 1.0
+
+
+def test_ant_fall_block_drops_into_the_chasm_flush_with_the_platform() -> None:
+    env = MazeEnv("ant", "fall")
+    env.reset(seed=0)
+    qpos, qvel = env.data.qpos.copy(), np.zeros(env.model.nv)
+    qpos[15] = 8.0  # slide the block (y, z slides: qpos[15], qpos[16]) to its y limit, over the chasm
+    env.set_state(qpos, qvel)
+    _zero_steps(env, 40)
+    block = env.model.body("movable_2_2").id
+    top = env.data.xpos[block][2] + env.model.geom("movable_2_2_geom").size[2]
+    assert env.data.qpos[16] == pytest.approx(-4.0, abs=0.05)
+    assert top == pytest.approx(4.0, abs=0.05)
+
+
+def test_point_fall_chasm_stops_the_point_until_the_block_fills_it() -> None:
+    env = MazeEnv("point", "fall")
+    env.reset(seed=0)
+    env.data.qpos[:3] = (0.0, 0.0, np.pi / 2)
+    for _ in range(60):
+        env.step(np.array([1.0, 0.0]))
+    assert env.data.qpos[1] < 6.0  # the chasm row is y in [6, 10]
+    env.data.qpos[:3] = (4.0, 1.0, np.pi / 2)  # below the block (centre (4, 4)), facing +y
+    for _ in range(60):
+        _, _, _, _, info = env.step(np.array([1.0, 0.0]))
+    assert env.data.qpos[4] == pytest.approx(-2.0)  # the block dropped
+    assert info["y_position"] > 10.0  # and the point walked over it
+
+
+@pytest.mark.parametrize(
+    ("agent", "layout", "position", "target"),
+    [
+        ("ant", "maze", (0.0, 0.0, 0.55), (0.0, 16.0)),
+        ("ant", "maze", (0.0, 12.0, 0.55), (0.0, 16.0)),
+        ("ant", "push", (3.0, 15.0, 0.55), (0.0, 19.0)),
+        ("ant", "fall", (0.0, 0.0, 4.5), (0.0, 27.0, 4.5)),
+        ("point", "maze", (0.0, 6.0, 0.5), (0.0, 8.0)),
+        ("point", "fall", (2.0, 2.0, 2.5), (0.0, 13.5, 2.25)),
+    ],
+)
+def test_eval_target_reward_and_success_at_known_positions(agent: str, layout: str, position: tuple, target: tuple) -> None:
+    env = MazeEnv(agent, layout, evaluate=True)
+    env.reset(seed=0)
+    np.testing.assert_allclose(env.target, target)
+    env.data.qpos[:2] = position[:2]
+    if agent == "ant":
+        env.data.qpos[2] = position[2]
+    info = env._get_info()
+    expected = float(np.linalg.norm(np.array(position[: len(target)]) - np.array(target)))
+    assert info["distance"] == pytest.approx(expected)
+    assert info["is_success"] == (expected < 5.0 * env.agent.cell_size / 8)
+    assert info["x_position"] == position[0] and info["y_position"] == position[1]
+    # The reward of a step is minus the distance after it (the point stands still under a zero action).
+    if agent == "point":
+        _, reward, *_ = env.step(np.zeros(2))
+        assert reward == pytest.approx(-expected)
+
+
+def test_training_targets_follow_the_paper_and_the_release() -> None:
+    maze = MazeEnv("ant", "maze")
+    targets = np.array([maze.reset(seed=seed)[0][30:] for seed in range(50)])
+    assert targets.min() >= -4 and targets.max() <= 20 and targets.std() > 3
+    push = MazeEnv("ant", "push")
+    np.testing.assert_array_equal(push.reset(seed=0)[0][30:], (0.0, 19.0))
+    multi = MazeEnv("ant", "push", multi_target=True)
+    targets = np.array([multi.reset(seed=seed)[0][30:] for seed in range(50)])
+    assert targets[:, 0].min() >= -16 and targets[:, 0].max() <= 16 and targets[:, 0].std() > 4
+    point = MazeEnv("point", "maze")
+    targets = np.array([point.reset(seed=seed)[0][7:] for seed in range(50)])
+    assert targets.min() >= -2 and targets.max() <= 10
+    fixed = MazeEnv("ant", "fall", target=(4.0, 20.0, 4.5))
+    np.testing.assert_array_equal(fixed.reset(seed=0)[0][30:], (4.0, 20.0, 4.5))
+
+
+@pytest.mark.parametrize("env_id", BASE_IDS)
+def test_hiro_goal_spec_contract(env_id: str) -> None:
+    env = gym.make(env_id)
+    spec = env.get_wrapper_attr("hiro_goal_spec")
+    assert set(spec) == {"goal_indices", "goal_half_range", "hidden_indices", "zeroed_indices", "presets", "default_preset"}
+    assert spec["default_preset"] == "full" and set(spec["presets"]) == {"full", "xy"}
+    assert spec["goal_indices"] == spec["presets"]["full"]["goal_indices"]
+    assert spec["zeroed_indices"] == (0, 1) and spec["presets"]["xy"]["goal_indices"] == (0, 1)
+    for preset in spec["presets"].values():
+        assert len(preset["goal_indices"]) == len(preset["goal_half_range"])
+    n_obs = env.observation_space.shape[0]
+    if env_id.startswith("Ant"):
+        assert spec["goal_indices"] == tuple(range(15))
+        assert spec["goal_half_range"] == (10, 10, 0.5, 1, 1, 1, 1, 0.5, 0.3, 0.5, 0.3, 0.5, 0.3, 0.5, 0.3)
+        assert spec["presets"]["xy"]["goal_half_range"] == (10.0, 10.0)
+    else:
+        assert spec["goal_indices"] == (0, 1) and spec["goal_half_range"] == (5.0, 5.0)
+    assert spec["hidden_indices"] == tuple(range(n_obs - (20 if "Gather" in env_id else 3 if "Fall" in env_id else 2), n_obs))
+
+
+def test_gather_counts_apples_and_bombs() -> None:
+    env = GatherEnv()
+    env.reset(seed=0)
+    assert len(env.objects) == 16 and env.kinds.tolist() == [APPLE] * 8 + [BOMB] * 8
+    assert np.all(np.abs(env.objects) <= 10) and np.all(np.linalg.norm(env.objects, axis=1) >= 2)
+    apple, bomb = env.objects[0], env.objects[8]
+    env.data.qpos[:2] = apple
+    _, reward, terminated, _, info = env.step(np.zeros(8))
+    assert reward == 1.0 and info["apples"] == 1 and info["bombs"] == 0 and not terminated
+    _, reward, _, _, info = env.step(np.zeros(8))
+    assert reward == 0.0 and info["apples"] == 1  # an apple is collected once
+    env.data.qpos[:2] = bomb
+    _, reward, _, _, info = env.step(np.zeros(8))
+    assert reward == -1.0 and info["apples"] == 1 and info["bombs"] == 1
+
+
+def test_gather_ends_when_the_ant_falls() -> None:
+    env = GatherEnv(dying_cost=-10.0)
+    env.reset(seed=0)
+    env.data.qpos[2] = 1.5  # torso above the healthy range (0.2, 1.0)
+    _, reward, terminated, _, _ = env.step(np.zeros(8))
+    assert terminated and reward == -10.0
+
+
+def test_gather_sensor_bins_are_relative_to_the_heading() -> None:
+    objects = np.array([[3.0, 0.0], [0.0, 3.0], [5.0, 0.0], [0.0, 7.0]])
+    kinds = np.array([APPLE, BOMB, APPLE, APPLE])
+    apples, bombs = sensor_readings((0.0, 0.0), 0.0, objects, kinds, n_bins=4, sensor_range=6.0, sensor_span=2 * np.pi)
+    # Bins of pi/2 from -pi: angle 0 -> bin 2, angle pi/2 -> bin 3; the closer apple wins; (0, 7) is out of range.
+    np.testing.assert_allclose(apples, [0, 0, 0.5, 0])
+    np.testing.assert_allclose(bombs, [0, 0, 0, 0.5])
+    apples, _ = sensor_readings((0.0, 0.0), np.pi / 2, objects, kinds, n_bins=4, sensor_range=6.0, sensor_span=2 * np.pi)
+    np.testing.assert_allclose(apples, [0, 0.5, 0, 0])  # facing +y, the apple at +x is to the right
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "argument"),
+    [
+        ({"layout": "spiral"}, "layout='spiral'"),
+        ({"agent": "humanoid"}, "agent='humanoid'"),
+        ({"target": (100.0, 0.0)}, "target=(100.0, 0.0)"),
+        ({"layout": "fall", "target": (0.0, 16.0)}, "target=(0.0, 16.0)"),
+        ({"render_mode": "ascii"}, "render_mode='ascii'"),
+    ],
+)
+def test_bad_input_gets_a_clear_error(kwargs: dict, argument: str) -> None:
+    with pytest.raises(ValueError, match="choose|allowed|must be") as error:
+        MazeEnv(**kwargs)
+    assert argument in str(error.value)
+
+
+def test_bad_gather_and_subgoal_input_gets_a_clear_error() -> None:
+    with pytest.raises(ValueError, match="render_mode='video'"):
+        GatherEnv(render_mode="video")
+    with pytest.raises(ValueError, match="n_apples=95"):
+        GatherEnv(n_apples=95)
+    env = MazeEnv()
+    with pytest.raises(ValueError, match="position="):
+        env.set_subgoal(np.zeros(4))
+
+
+def test_construction_is_fast() -> None:
+    import time
+
+    for env_id in BASE_IDS:
+        start = time.perf_counter()
+        gym.make(env_id).reset(seed=0)
+        assert time.perf_counter() - start < 1.0
+
+
+def _gl_works() -> bool:
+    try:
+        env = MazeEnv("point", "maze", render_mode="rgb_array", width=32, height=32)
+        env.reset(seed=0)
+        env.render()
+        env.close()
+        return True
+    except Exception:
+        return False
+
+
+@pytest.mark.skipif(not os.environ.get("MUJOCO_GL") and not _gl_works(), reason="no OpenGL backend (set MUJOCO_GL=egl)")
+@pytest.mark.parametrize(
+    ("env_id", "subgoal"), [("AntMaze-v0", (4.0, 0.0)), ("PointFall-v0", (0.0, 4.0)), ("AntGather-v0", (4.0, 4.0))]
+)
+def test_rgb_array_render_shows_subgoal(env_id: str, subgoal: tuple[float, float]) -> None:
+    env = gym.make(env_id, render_mode="rgb_array", width=96, height=96)
+    env.reset(seed=0)
+    plain = env.render()
+    assert plain.shape == (96, 96, 3) and plain.dtype == np.uint8
+    env.unwrapped.set_subgoal(np.array(subgoal))
+    with_subgoal = env.render()
+    assert not np.array_equal(plain, with_subgoal)  # the marker is drawn where it was put
+    env.unwrapped.set_subgoal(None)
+    np.testing.assert_array_equal(env.render(), plain)
+    env.close()
