@@ -74,20 +74,27 @@ def sensor_readings(
     :param sensor_span: Angular width of the sensor (radians).
     :return: (apple readings, bomb readings), ``n_bins`` each.
     """
-    readings = np.zeros((2, n_bins))
-    if len(objects) == 0:
-        return readings[0], readings[1]
-    dx = objects[:, 0] - robot_xy[0]
-    dy = objects[:, 1] - robot_xy[1]
-    dist = np.sqrt(dx * dx + dy * dy)
-    angle = (np.arctan2(dy, dx) - yaw) % (2 * math.pi)
-    angle = np.where(angle > math.pi, angle - 2 * math.pi, angle)
+    # A plain loop: for the 16 objects of Gather it is several times faster than numpy on such small arrays.
+    readings = [[0.0] * n_bins, [0.0] * n_bins]
+    robot_x, robot_y = robot_xy
     half_span = 0.5 * sensor_span
-    seen = (dist <= sensor_range) & (np.abs(angle) <= half_span)
-    bins = np.minimum(((angle[seen] + half_span) / (sensor_span / n_bins)).astype(int), n_bins - 1)
-    # rllab writes objects from far to near, so the closest one wins: the largest intensity.
-    np.maximum.at(readings, (kinds[seen], bins), 1.0 - dist[seen] / sensor_range)
-    return readings[0], readings[1]
+    bin_width = sensor_span / n_bins
+    two_pi = 2 * math.pi
+    for (ox, oy), kind in zip(objects.tolist(), kinds.tolist(), strict=True):
+        dist = math.hypot(ox - robot_x, oy - robot_y)
+        if dist > sensor_range:
+            continue
+        angle = (math.atan2(oy - robot_y, ox - robot_x) - yaw) % two_pi
+        if angle > math.pi:
+            angle -= two_pi
+        if abs(angle) > half_span:
+            continue
+        k = min(int((angle + half_span) / bin_width), n_bins - 1)
+        # rllab writes objects from far to near, so the closest one wins: the largest intensity.
+        intensity = 1.0 - dist / sensor_range
+        if intensity > readings[kind][k]:
+            readings[kind][k] = intensity
+    return np.array(readings[0]), np.array(readings[1])
 
 
 class GatherEnv(HIROMujocoEnv):
