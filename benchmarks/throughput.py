@@ -34,7 +34,8 @@ import torch as th
 from stable_baselines3 import TD3
 from stable_baselines3.common.noise import NormalActionNoise
 
-import sb3_hiro  # noqa: F401  (registers the envs)
+import sb3_hiro  # registers the envs
+import sb3_hiro.buffers
 from sb3_hiro import HIRO, candidate_log_probs, correction_candidates
 
 #: the release's ant goal spec, for Gymnasium's Ant-v5 with x, y kept in the observation
@@ -97,8 +98,8 @@ def make_hiro(env_id: str, warmup: int, seed: int, **kwargs: Any) -> HIRO:
 
 
 def hiro_breakdown(env_id: str, warmup: int, steps: int, seed: int) -> dict[str, float]:
-    """Seconds per 1,000 env steps in each part of HIRO's training loop."""
-    model = make_hiro(env_id, warmup, seed)
+    """Milliseconds per env step in each part of HIRO's training loop, run sequentially to attribute them."""
+    model = make_hiro(env_id, warmup, seed, overlap_high_level=False)
     model.learn(warmup)
     timers = Timers()
     env = model.get_env()
@@ -112,14 +113,17 @@ def hiro_breakdown(env_id: str, warmup: int, steps: int, seed: int) -> dict[str,
 
     model._td3_update = timed_update  # type: ignore[method-assign]
     buffer = model.high_replay_buffer
-    buffer.sample = timers.wrap("high-level sample (with correction)", buffer.sample)  # type: ignore[method-assign]
-    buffer.correct_goals = timers.wrap("correction", buffer.correct_goals)  # type: ignore[method-assign]
+    buffer.sample_windows = timers.wrap("high-level sample", buffer.sample_windows)  # type: ignore[method-assign]
     model.replay_buffer.sample = timers.wrap("low-level sample", model.replay_buffer.sample)  # type: ignore[method-assign]
+    correction = sb3_hiro.buffers.off_policy_correction
+    sb3_hiro.buffers.off_policy_correction = timers.wrap("correction", correction)
     start = time.perf_counter()
-    model.learn(steps, reset_num_timesteps=False)
+    try:
+        model.learn(steps, reset_num_timesteps=False)
+    finally:
+        sb3_hiro.buffers.off_policy_correction = correction
     total = time.perf_counter() - start
     parts = dict(timers.total)
-    parts["high-level update (without correction)"] += parts.pop("high-level sample (with correction)") - parts["correction"]
     parts["collection and other overhead"] = total - sum(parts.values())
     return {name: 1000 * value / steps for name, value in parts.items()} | {"total": 1000 * total / steps}
 
@@ -159,7 +163,8 @@ def correction_loop_ratio(model: HIRO, batch_size: int = 100, repeats: int = 5) 
 
 def git_commit() -> str:
     try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
+        return out.stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
 
@@ -175,7 +180,8 @@ def main() -> None:
     args = parser.parse_args()
     th.set_num_threads(args.threads)
     os.makedirs(args.out, exist_ok=True)
-    print(f"commit {git_commit()}, {platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {th.__version__}")
+    machine = platform.processor() or platform.machine()
+    print(f"commit {git_commit()}, {machine}, {os.cpu_count()} cores, torch {th.__version__}")
     print(f"env {args.env}, {args.steps} timed steps after {args.warmup} warm-up steps, {args.threads} torch thread(s)")
 
     rows = []
@@ -186,7 +192,8 @@ def main() -> None:
         rows.append({"repeat": repeat, "td3_steps_per_s": round(td3, 1), "hiro_steps_per_s": round(hiro, 1)})
         print(f"repeat {repeat}: TD3 {td3:.1f} steps/s, HIRO {hiro:.1f} steps/s, ratio HIRO/TD3 {hiro / td3:.2f}", flush=True)
     td3s, hiros = np.array([r["td3_steps_per_s"] for r in rows]), np.array([r["hiro_steps_per_s"] for r in rows])
-    print(f"mean: TD3 {td3s.mean():.1f}, HIRO {hiros.mean():.1f}, ratio {np.mean(hiros / td3s):.2f} (min {np.min(hiros / td3s):.2f})")
+    ratios = hiros / td3s
+    print(f"mean: TD3 {td3s.mean():.1f}, HIRO {hiros.mean():.1f}, ratio {ratios.mean():.2f} (min {ratios.min():.2f})")
     with open(os.path.join(args.out, "throughput.csv"), "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
@@ -194,14 +201,14 @@ def main() -> None:
 
     breakdown = hiro_breakdown(args.env, args.warmup, args.steps, seed=0)
     total = breakdown.pop("total")
-    print(f"HIRO time per 1,000 env steps: {total:.0f} ms")
+    print(f"HIRO time per env step, sequential schedule (overlap_high_level=False): {total:.2f} ms")
     for name, ms in sorted(breakdown.items(), key=lambda kv: -kv[1]):
-        print(f"  {name:42s} {ms:7.0f} ms  {100 * ms / total:5.1f}%")
+        print(f"  {name:42s} {ms:6.2f} ms  {100 * ms / total:5.1f}%")
     with open(os.path.join(args.out, "breakdown.csv"), "w", newline="") as f:
         writer = csv.writer(f)
-        writer.writerow(["part", "ms_per_1000_steps", "share"])
+        writer.writerow(["part", "ms_per_env_step", "share"])
         for name, ms in breakdown.items():
-            writer.writerow([name, round(ms, 1), round(ms / total, 3)])
+            writer.writerow([name, round(ms, 3), round(ms / total, 3)])
 
     batched, looped = correction_loop_ratio(model)
     print(

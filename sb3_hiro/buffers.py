@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch as th
@@ -14,6 +14,21 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_hiro.correction import CORRECTIONS, off_policy_correction
 from sb3_hiro.goals import GoalSpec, LowLevelInput
+
+
+class WindowSamples(NamedTuple):
+    """High-level windows sampled from a :class:`HierarchicalReplayBuffer`, before the correction."""
+
+    observations: th.Tensor  # s_t, (B, obs_dim)
+    goals: th.Tensor  # stored g_t in goal units, (B, G)
+    next_observations: th.Tensor  # s_{t+c}, (B, obs_dim)
+    dones: th.Tensor  # terminal (not time-limit) ends, (B, 1)
+    rewards: th.Tensor  # scaled reward sums, (B, 1)
+    low_states: th.Tensor  # the low level's view of s_t .. s_{t+c-1}, (B, c, S)
+    state_goal_dims: th.Tensor  # goal dims of s_t .. s_{t+c-1}, (B, c, G)
+    window_actions: th.Tensor  # a_t .. a_{t+c-1} scaled to [-1, 1], (B, c, A)
+    window_lengths: th.Tensor  # valid steps, (B,)
+    final_goal_dims: th.Tensor  # goal dims of s_{t+c}, (B, G)
 
 
 class HierarchicalReplayBuffer(ReplayBuffer):
@@ -73,6 +88,9 @@ class HierarchicalReplayBuffer(ReplayBuffer):
             raise ValueError(f"Unknown correction={correction!r}; allowed values are {list(CORRECTIONS)}")
         if goal_spec is None:
             raise ValueError("HierarchicalReplayBuffer needs a goal_spec")
+        if isinstance(observation_space, spaces.Box) and observation_space.dtype != np.float32:
+            # the networks run in float32: store float32 whatever the env's dtype (MuJoCo envs give float64)
+            observation_space = spaces.Box(observation_space.low, observation_space.high, dtype=np.float32)
         # Windows end at different steps in different envs: one flat ring buffer for all envs.
         super().__init__(buffer_size, observation_space, action_space, device, n_envs=1, handle_timeout_termination=True)
         self.n_envs_collecting = n_envs
@@ -88,7 +106,6 @@ class HierarchicalReplayBuffer(ReplayBuffer):
         self.window_actions = np.zeros((self.buffer_size, c, low_action_dim), dtype=np.float32)
         self.window_lengths = np.zeros((self.buffer_size,), dtype=np.int64)
         self.low_actor: Callable[[th.Tensor], th.Tensor] | None = None
-        self.generator: th.Generator | None = None
         #: statistics of the last correction: how often each candidate won, mean shift from g_t
         self.last_correction_stats: dict[str, float] = {}
 
@@ -104,7 +121,6 @@ class HierarchicalReplayBuffer(ReplayBuffer):
         state = self.__dict__.copy()
         # Like HerReplayBuffer drops its env: the actor is set again on load
         state["low_actor"] = None
-        state["generator"] = None
         return state
 
     def add(  # type: ignore[override]
@@ -151,48 +167,77 @@ class HierarchicalReplayBuffer(ReplayBuffer):
             self.full = True
         self.pos = int((self.pos + k) % self.buffer_size)
 
-    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ReplayBufferSamples:
-        goals = self.to_torch(self.actions[batch_inds, 0])
-        if self.correction is not None:
-            goals = self.correct_goals(batch_inds, goals)
-        half_range = self.to_torch(self.goal_spec.half_range)
-        data = (
-            self._normalize_obs(self.observations[batch_inds, 0], env),
-            None,
-            self._normalize_obs(self.next_observations[batch_inds, 0], env),
-            self.dones[batch_inds] * (1 - self.timeouts[batch_inds]),
-            self._normalize_reward(self.rewards[batch_inds], env),
-        )
-        obs, _, next_obs, dones, rewards = (self.to_torch(x) if x is not None else None for x in data)
-        return ReplayBufferSamples(obs, goals / half_range, next_obs, dones, rewards)  # type: ignore[arg-type]
-
-    def correct_goals(self, batch_inds: np.ndarray, goals: th.Tensor) -> th.Tensor:
+    def sample_windows(self, batch_size: int, env: VecNormalize | None = None) -> WindowSamples:
         """
-        The off-policy correction of the stored goals at ``batch_inds``.
+        Sample windows uniformly, *without* correcting their goals yet (see :meth:`relabel`).
 
-        :param batch_inds: buffer indices of the windows
-        :param goals: their stored goals g_t, shape (B, G)
-        :return: the corrected goals, shape (B, G)
+        :param batch_size: number of windows
+        :param env: VecNormalize env to normalise observations and rewards with (optional)
+        :return: the windows as tensors on the buffer's device
         """
-        if self.low_actor is None:
-            raise RuntimeError("The correction needs the low-level actor: call set_low_level_actor() first")
+        upper_bound = self.buffer_size if self.full else self.pos
+        return self._get_windows(np.random.randint(0, upper_bound, size=batch_size), env)
+
+    def _get_windows(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> WindowSamples:
         window_obs = self.to_torch(self.window_observations[batch_inds])
-        corrected, best = off_policy_correction(
-            self.low_actor,
+        return WindowSamples(
+            observations=self.to_torch(self._normalize_obs(self.observations[batch_inds, 0], env)),
+            goals=self.to_torch(self.actions[batch_inds, 0]),
+            next_observations=self.to_torch(self._normalize_obs(self.next_observations[batch_inds, 0], env)),
+            dones=self.to_torch(self.dones[batch_inds] * (1 - self.timeouts[batch_inds])),
+            rewards=self.to_torch(self._normalize_reward(self.rewards[batch_inds], env)),
             low_states=self.low_input.state(window_obs),
             state_goal_dims=self.low_input.goal_dims(window_obs),
-            actions=self.to_torch(self.window_actions[batch_inds]),
-            lengths=self.to_torch(self.window_lengths[batch_inds]),
-            original_goals=goals,
+            window_actions=self.to_torch(self.window_actions[batch_inds]),
+            window_lengths=self.to_torch(self.window_lengths[batch_inds]),
             final_goal_dims=self.low_input.goal_dims(self.to_torch(self.next_observations[batch_inds, 0])),
-            half_range=self.to_torch(self.goal_spec.half_range),
-            n_samples=self.n_correction_samples,
-            std_scale=self.correction_std_scale,
-            generator=self.generator,
         )
-        self.last_correction_stats = {
-            "original_goal_rate": (best == 0).float().mean().item(),
-            "achieved_change_rate": (best == 1).float().mean().item(),
-            "mean_shift": (corrected - goals).norm(dim=-1).mean().item(),
-        }
-        return corrected
+
+    def relabel(
+        self,
+        windows: WindowSamples,
+        low_actor: Callable[[th.Tensor], th.Tensor] | None = None,
+        generator: th.Generator | None = None,
+    ) -> tuple[ReplayBufferSamples, dict[str, float]]:
+        """
+        Turn sampled windows into SB3 samples whose actions are the corrected goals, scaled to [-1, 1].
+
+        :param windows: windows from :meth:`sample_windows`
+        :param low_actor: the low-level actor to score candidates with (default: the one set by
+            :meth:`set_low_level_actor`)
+        :param generator: torch random generator of the Gaussian candidates (default: the global one)
+        :return: the samples and the correction's statistics (empty without correction)
+        """
+        goals, stats = windows.goals, {}
+        if self.correction is not None:
+            low_actor = low_actor or self.low_actor
+            if low_actor is None:
+                raise RuntimeError("The correction needs the low-level actor: call set_low_level_actor() first")
+            corrected, best = off_policy_correction(
+                low_actor,
+                low_states=windows.low_states,
+                state_goal_dims=windows.state_goal_dims,
+                actions=windows.window_actions,
+                lengths=windows.window_lengths,
+                original_goals=goals,
+                final_goal_dims=windows.final_goal_dims,
+                half_range=self.to_torch(self.goal_spec.half_range),
+                n_samples=self.n_correction_samples,
+                std_scale=self.correction_std_scale,
+                generator=generator,
+            )
+            stats = {
+                "original_goal_rate": (best == 0).float().mean().item(),
+                "achieved_change_rate": (best == 1).float().mean().item(),
+                "mean_shift": (corrected - goals).norm(dim=-1).mean().item(),
+            }
+            goals = corrected
+        half_range = self.to_torch(self.goal_spec.half_range)
+        samples = ReplayBufferSamples(
+            windows.observations, goals / half_range, windows.next_observations, windows.dones, windows.rewards
+        )
+        return samples, stats
+
+    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ReplayBufferSamples:
+        samples, self.last_correction_stats = self.relabel(self._get_windows(batch_inds, env))
+        return samples

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import copy
 import io
 import pathlib
 from collections.abc import Mapping
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -102,6 +104,14 @@ class HIRO(OffPolicyAlgorithm):
     :param n_correction_samples: Gaussian candidates of the correction (10 candidates in all)
     :param correction_std_scale: their std in units of the goal half-range
     :param critic_loss: ``"huber"`` (the release, delta 1) or ``"mse"`` (SB3's TD3)
+    :param overlap_high_level: run the high level's correction and updates on a background thread,
+        overlapped with the next env steps and low-level updates (a second CPU core, or the GPU's
+        queue, does the work). They use the same sampled windows and the same low-level actor as the
+        sequential schedule; the only difference is that the goals proposed while an update is in
+        flight come from the high-level actor as it was when that update started (one high-level
+        update, i.e. ``high_train_freq`` env steps, behind). Deterministic for a given seed. On the
+        CPU, torch runs single-threaded per op during ``learn`` (restored after). ``False``: the
+        release's strictly sequential schedule.
     :param action_noise: not used (HIRO's Gaussian exploration is set by ``exploration_noise``)
     :param replay_buffer_class: low-level replay buffer class (``None``: SB3's ``ReplayBuffer``)
     :param replay_buffer_kwargs: its keyword arguments
@@ -155,6 +165,7 @@ class HIRO(OffPolicyAlgorithm):
         n_correction_samples: int = 8,
         correction_std_scale: float = 0.5,
         critic_loss: str = "huber",
+        overlap_high_level: bool = True,
         action_noise: ActionNoise | None = None,
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
@@ -212,6 +223,7 @@ class HIRO(OffPolicyAlgorithm):
         self.n_correction_samples = n_correction_samples
         self.correction_std_scale = correction_std_scale
         self.critic_loss = critic_loss
+        self.overlap_high_level = overlap_high_level
         self.high_policy_kwargs = high_policy_kwargs
         self._n_high_updates = 0
         self._high_update_marker: int | None = None
@@ -338,6 +350,18 @@ class HIRO(OffPolicyAlgorithm):
             )
         self.high_replay_buffer.set_low_level_actor(self.policy.actor)
 
+        # the background high-level job (overlap_high_level): copies of the actors it reads while
+        # the main thread goes on acting and training, and its own random generator
+        self._high_job: Future | None = None
+        self._high_executor: ThreadPoolExecutor | None = None
+        if self.overlap_high_level:
+            self._acting_high_actor = self._frozen_copy(self.high_policy.actor)
+            self._correction_actor = self._frozen_copy(self.policy.actor)
+        else:
+            self._acting_high_actor, self._correction_actor = self.high_policy.actor, self.policy.actor
+        self._high_generator = th.Generator(device=self.device)
+        self._high_generator.manual_seed(int(np.random.randint(2**31)) if self.seed is None else self.seed + 1)
+
         # noise scales in [-1, 1] units of each level's action
         low_half = th.as_tensor((self.action_space.high - self.action_space.low) / 2, dtype=th.float32, device=self.device)
         high_half = th.as_tensor(self.resolved_goal_spec.half_range, device=self.device)
@@ -350,16 +374,35 @@ class HIRO(OffPolicyAlgorithm):
         }
         self._rollout_state: dict[str, np.ndarray] | None = None
 
+    @staticmethod
+    def _frozen_copy(module: th.nn.Module) -> th.nn.Module:
+        clone = copy.deepcopy(module)
+        clone.optimizer = None  # type: ignore[assignment]
+        return clone.requires_grad_(False)
+
+    @staticmethod
+    def _copy_parameters(source: th.nn.Module, target: th.nn.Module) -> None:
+        if source is not target:
+            with th.no_grad():
+                for src, dst in zip(source.parameters(), target.parameters(), strict=True):
+                    dst.copy_(src)
+
     def _apply_learning_rates(self, progress_remaining: float) -> None:
         for optimizer, schedule in self._lr_schedules:
             for group in optimizer.param_groups:
                 group["lr"] = schedule(progress_remaining)
 
+    def _set_training_mode(self, mode: bool) -> None:
+        # nn.Module.train() walks every submodule: only call it when the mode changes
+        for policy in (self.policy, self.high_policy):
+            if policy.training != mode:
+                policy.set_training_mode(mode)
+
     # ------------------------------------------------------------------ acting
-    def _high_level_goals(self, obs: np.ndarray, explore: bool) -> np.ndarray:
-        """Goals g (goal units) proposed by the high level for ``obs``, with exploration noise if asked."""
+    def _high_level_goals(self, obs: np.ndarray, explore: bool, high_actor: th.nn.Module) -> np.ndarray:
+        """Goals g (goal units) proposed by ``high_actor`` for ``obs``, with exploration noise if asked."""
         with th.no_grad():
-            scaled = self.high_policy.actor(th.as_tensor(obs, device=self.device)).cpu().numpy()
+            scaled = high_actor(th.as_tensor(obs, device=self.device)).cpu().numpy()
         if explore:
             scaled = np.clip(scaled + np.random.normal(size=scaled.shape) * self._exploration_std["high"], -1.0, 1.0)
         return (scaled * self.resolved_goal_spec.half_range).astype(np.float32)
@@ -380,6 +423,7 @@ class HIRO(OffPolicyAlgorithm):
         new_goal: np.ndarray,
         explore: bool,
         warmup: bool = False,
+        high_actor: th.nn.Module | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """
         One step of the hierarchy for a batch of envs.
@@ -393,6 +437,7 @@ class HIRO(OffPolicyAlgorithm):
         :param new_goal: envs that take a new goal from the high level now, shape (n,) bool
         :param explore: add exploration noise at both levels
         :param warmup: draw uniform random goals and actions (the warm-up)
+        :param high_actor: the high-level actor that proposes goals (default: ``high_policy.actor``)
         :return: the low-level actions scaled to [-1, 1], the relative goals and the low-level inputs
         """
         state_goal = self.low_input.goal_dims(obs)
@@ -401,7 +446,7 @@ class HIRO(OffPolicyAlgorithm):
                 goals = np.random.uniform(-1.0, 1.0, size=(int(new_goal.sum()), self.resolved_goal_spec.goal_dim))
                 goals = (goals * self.resolved_goal_spec.half_range).astype(np.float32)
             else:
-                goals = self._high_level_goals(obs[new_goal], explore)
+                goals = self._high_level_goals(obs[new_goal], explore, high_actor or self.high_policy.actor)
             subgoals[new_goal] = state_goal[new_goal] + goals
             steps[new_goal] = 0
         goal = (subgoals - state_goal).astype(np.float32)
@@ -448,6 +493,7 @@ class HIRO(OffPolicyAlgorithm):
                     f"HIRO's predict state must be (subgoals of shape {(n, self.resolved_goal_spec.goal_dim)}, "
                     f"steps of shape {(n,)}), got shapes {subgoals.shape} and {steps.shape}"
                 )
+        self._join_high_updates()  # e.g. an EvalCallback during learn: act with the latest high level
         new_goal = steps % self.c == 0 if state is not None else np.ones(n, dtype=bool)
         if episode_start is not None:
             new_goal = new_goal | np.asarray(episode_start, dtype=bool).reshape(n)
@@ -470,6 +516,8 @@ class HIRO(OffPolicyAlgorithm):
         result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
         if self._rollout_state is None or self._last_obs is not last_obs:
             self._reset_rollout_state()
+        self._join_high_updates()
+        self._copy_parameters(self.high_policy.actor, self._acting_high_actor)
         return result
 
     def _reset_rollout_state(self) -> None:
@@ -508,8 +556,7 @@ class HIRO(OffPolicyAlgorithm):
         :param log_interval: log every ``log_interval`` episodes
         :return: the rollout summary
         """
-        self.policy.set_training_mode(False)
-        self.high_policy.set_training_mode(False)
+        self._set_training_mode(False)
         assert self._rollout_state is not None and self._last_obs is not None
         rs = self._rollout_state
         num_collected_steps, num_collected_episodes = 0, 0
@@ -520,7 +567,7 @@ class HIRO(OffPolicyAlgorithm):
             new_goal = rs["new_goal"]
             warmup = self.num_timesteps < learning_starts
             scaled_action, goal, low_obs = self._hierarchy_step(
-                obs, rs["subgoals"], rs["steps"], new_goal, explore=True, warmup=warmup
+                obs, rs["subgoals"], rs["steps"], new_goal, explore=True, warmup=warmup, high_actor=self._acting_high_actor
             )
             if new_goal.any():
                 rs["goals"][new_goal] = goal[new_goal]
@@ -587,7 +634,13 @@ class HIRO(OffPolicyAlgorithm):
 
     # ------------------------------------------------------------------ training
     def _td3_update(
-        self, policy: TD3Policy, data: ReplayBufferSamples, gamma: float, noise_scale: th.Tensor, update_actor: bool
+        self,
+        policy: TD3Policy,
+        data: ReplayBufferSamples,
+        gamma: float,
+        noise_scale: th.Tensor,
+        update_actor: bool,
+        generator: th.Generator | None = None,
     ) -> tuple[float, float | None]:
         """
         One TD3 update (Fujimoto et al., 2018) of either level: twin critics, clipped target policy
@@ -598,10 +651,12 @@ class HIRO(OffPolicyAlgorithm):
         :param gamma: the level's discount
         :param noise_scale: 1 / action half-range, to turn absolute noise into [-1, 1] units
         :param update_actor: also update the actor and the target networks (every ``policy_delay``)
+        :param generator: random generator of the target policy noise (default: torch's global one)
         :return: critic loss, actor loss (None if not updated)
         """
         with th.no_grad():
-            noise = th.randn_like(data.actions) * (self.target_policy_noise * noise_scale)
+            noise = th.randn(data.actions.shape, generator=generator, device=data.actions.device)
+            noise = noise * (self.target_policy_noise * noise_scale)
             clip = self.target_noise_clip * noise_scale
             noise = th.maximum(th.minimum(noise, clip), -clip)
             next_actions = (policy.actor_target(data.next_observations) + noise).clamp(-1, 1)
@@ -627,8 +682,7 @@ class HIRO(OffPolicyAlgorithm):
         return critic_loss.item(), actor_loss_value
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
-        self.policy.set_training_mode(True)
-        self.high_policy.set_training_mode(True)
+        self._set_training_mode(True)
         self._apply_learning_rates(self._current_progress_remaining)
 
         for _ in range(gradient_steps):
@@ -650,22 +704,58 @@ class HIRO(OffPolicyAlgorithm):
         self._high_update_marker = self.num_timesteps
         if self.high_replay_buffer.size() == 0:
             n_high = 0
-        high_batch_size = self.high_batch_size or batch_size
-        high_gamma = self.gamma if self.high_gamma is None else self.high_gamma
-        for _ in range(n_high):
-            self._n_high_updates += 1
-            data = self.high_replay_buffer.sample(high_batch_size, env=self._vec_normalize_env)
-            critic_loss, actor_loss = self._td3_update(
-                self.high_policy, data, high_gamma, self._noise_scale["high"], self._n_high_updates % self.policy_delay == 0
-            )
-            self.logger.record_mean("train/high/critic_loss", critic_loss)
-            if actor_loss is not None:
-                self.logger.record_mean("train/high/actor_loss", actor_loss)
-            for key, value in self.high_replay_buffer.last_correction_stats.items():
-                self.logger.record_mean(f"correction/{key}", value)
+        if n_high > 0:
+            high_gamma = self.gamma if self.high_gamma is None else self.high_gamma
+            self._start_high_updates(n_high, self.high_batch_size or batch_size, high_gamma)
 
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/high/n_updates", self._n_high_updates, exclude="tensorboard")
+
+    def _start_high_updates(self, n_updates: int, batch_size: int, gamma: float) -> None:
+        """
+        Sample ``n_updates`` high-level batches now and run their correction and TD3 updates, on the
+        background thread if ``overlap_high_level`` (the previous job is finished first).
+        """
+        self._join_high_updates()
+        windows = [self.high_replay_buffer.sample_windows(batch_size, env=self._vec_normalize_env) for _ in range(n_updates)]
+        first_update = self._n_high_updates
+        self._n_high_updates += n_updates
+        if not self.overlap_high_level:
+            self._record_high_level_stats(self._high_level_updates(windows, first_update, gamma))
+            return
+        # the state the sequential schedule would see now
+        self._copy_parameters(self.high_policy.actor, self._acting_high_actor)
+        self._copy_parameters(self.policy.actor, self._correction_actor)
+        if self._high_executor is None:
+            self._high_executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="hiro-high-level")
+        self._high_job = self._high_executor.submit(self._high_level_updates, windows, first_update, gamma)
+
+    def _high_level_updates(self, windows: list, first_update: int, gamma: float) -> list[dict[str, float]]:
+        """The off-policy correction and TD3 update of each sampled batch of windows; returns their statistics."""
+        stats = []
+        for i, batch in enumerate(windows):
+            data, correction_stats = self.high_replay_buffer.relabel(batch, self._correction_actor, self._high_generator)
+            update_actor = (first_update + i + 1) % self.policy_delay == 0
+            critic_loss, actor_loss = self._td3_update(
+                self.high_policy, data, gamma, self._noise_scale["high"], update_actor, generator=self._high_generator
+            )
+            step_stats = {"train/high/critic_loss": critic_loss}
+            if actor_loss is not None:
+                step_stats["train/high/actor_loss"] = actor_loss
+            stats.append(step_stats | {f"correction/{key}": value for key, value in correction_stats.items()})
+        return stats
+
+    def _record_high_level_stats(self, stats: list[dict[str, float]]) -> None:
+        for step_stats in stats:
+            for key, value in step_stats.items():
+                self.logger.record_mean(key, value)
+
+    def _join_high_updates(self) -> None:
+        """Wait for the background high-level job, if any, and log its statistics."""
+        job = getattr(self, "_high_job", None)
+        if job is not None:
+            self._high_job = None
+            self._record_high_level_stats(job.result())
 
     def learn(
         self: SelfHIRO,
@@ -676,14 +766,30 @@ class HIRO(OffPolicyAlgorithm):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfHIRO:
-        return super().learn(
-            total_timesteps=total_timesteps,
-            callback=callback,
-            log_interval=log_interval,
-            tb_log_name=tb_log_name,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
-        )
+        single_thread = self.overlap_high_level and self.device.type == "cpu"
+        n_threads = th.get_num_threads()
+        if single_thread:
+            # two threads of batch-100 matrix work on the cores beat intra-op parallelism of each
+            th.set_num_threads(1)
+        try:
+            return super().learn(
+                total_timesteps=total_timesteps,
+                callback=callback,
+                log_interval=log_interval,
+                tb_log_name=tb_log_name,
+                reset_num_timesteps=reset_num_timesteps,
+                progress_bar=progress_bar,
+            )
+        finally:
+            self._join_high_updates()
+            if single_thread:
+                th.set_num_threads(n_threads)
+
+    def save(self, *args: Any, **kwargs: Any) -> None:
+        self._join_high_updates()
+        super().save(*args, **kwargs)
+
+    save.__doc__ = OffPolicyAlgorithm.save.__doc__
 
     # ------------------------------------------------------------------ saving
     def _excluded_save_params(self) -> list[str]:
@@ -696,6 +802,11 @@ class HIRO(OffPolicyAlgorithm):
             "_noise_scale",
             "_exploration_std",
             "_rollout_state",
+            "_high_job",
+            "_high_executor",
+            "_acting_high_actor",
+            "_correction_actor",
+            "_high_generator",
         ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
@@ -724,6 +835,7 @@ class HIRO(OffPolicyAlgorithm):
         :param path: the pickle file
         :param truncate_last_traj: unused (kept for SB3's signature)
         """
+        self._join_high_updates()
         buffers = load_from_pkl(path, self.verbose)
         if not (isinstance(buffers, dict) and set(buffers) == {"low", "high"}):
             raise ValueError(
@@ -736,7 +848,7 @@ class HIRO(OffPolicyAlgorithm):
                 f"The low-level replay buffer in {path} was saved for observation space {low.observation_space} and "
                 f"action space {low.action_space}, but this model has {self.low_observation_space} and {self.action_space}"
             )
-        if high.observation_space != self.observation_space or high.c != self.c:
+        if high.observation_space.shape != self.observation_space.shape or high.c != self.c:
             raise ValueError(
                 f"The high-level replay buffer in {path} was saved for observation space {high.observation_space} "
                 f"and c={high.c}, but this model has {self.observation_space} and c={self.c}"

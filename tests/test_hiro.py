@@ -116,10 +116,11 @@ def test_evaluate_policy_runs_the_hierarchy():
     assert np.isfinite(mean)
 
 
-def test_same_seed_gives_identical_actions():
+@pytest.mark.parametrize("overlap", [True, False])
+def test_same_seed_gives_identical_actions(overlap):
     actions = []
     for _ in range(2):
-        model = make_model(seed=7)
+        model = make_model(seed=7, overlap_high_level=overlap)
         model.learn(150)
         obs = np.random.default_rng(0).uniform(-3, 3, (8, 4)).astype(np.float32)
         actions.append(model.predict(obs, deterministic=True)[0])
