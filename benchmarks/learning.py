@@ -1,0 +1,227 @@
+"""
+Learning curves of HIRO, HIRO without correction and flat TD3 (SB3), several seeds each.
+
+Every ``--eval-freq`` env steps each run is evaluated with the paper's protocol: deterministic
+actions, the task's evaluation target (``evaluate=True``), success = ``is_success`` at the final
+step of the episode, averaged over ``--eval-episodes`` episodes (the paper: 50). Runs go in
+parallel processes (``--workers``, one per core by default). HIRO's settings are the task's entry
+of the packaged ``hyperparams/hiro.yml``; flat TD3 uses the same networks, batch size, critic
+learning rate, warm-up and low-level exploration noise.
+
+Usage::
+
+    python benchmarks/learning.py --env PointMaze-v0 --algos hiro hiro_no_correction td3 \\
+        --seeds 0 1 2 --steps 200000 --eval-freq 10000 --eval-episodes 10 --out results/pointmaze
+
+It writes ``runs/<algo>_seed<k>.csv`` (one row per evaluation), ``curves.csv`` (mean and standard
+error over seeds) and ``curves.png`` in ``--out``. ``--plot-only`` redraws from existing CSVs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: the variants this benchmark knows, and how each differs from the task's HIRO entry
+ALGOS: dict[str, dict[str, Any]] = {
+    "hiro": {},
+    "hiro_no_correction": {"correction": None},
+    "hiro_xy": {"goal_space": "xy"},
+    "hiro_mse": {"critic_loss": "mse"},
+    "td3": {},
+}
+
+
+def hiro_hyperparams(env_id: str) -> dict[str, Any]:
+    """The env's entry of the packaged hyperparams/hiro.yml, as HIRO keyword arguments."""
+    import yaml
+
+    from sb3_hiro.zoo import DEFAULT_HYPERPARAMS
+
+    with open(DEFAULT_HYPERPARAMS) as f:
+        entry = dict(yaml.safe_load(f)[env_id])
+    entry.pop("n_timesteps", None)
+    entry.pop("policy", None)
+    if isinstance(entry.get("policy_kwargs"), str):
+        entry["policy_kwargs"] = eval(entry["policy_kwargs"])  # the zoo's own convention for this field
+    return entry
+
+
+def evaluate(model: Any, env_id: str, n_episodes: int, seed: int) -> dict[str, float]:
+    """The paper's protocol: deterministic, evaluation target, success at the final step."""
+    import gymnasium as gym
+
+    env = gym.make(env_id, evaluate=True)
+    successes, distances, returns = [], [], []
+    for episode in range(n_episodes):
+        obs, _ = env.reset(seed=10_000 * (seed + 1) + episode)
+        state, start, done, total = None, True, False, 0.0
+        info: dict[str, Any] = {}
+        while not done:
+            action, state = model.predict(obs, state=state, episode_start=np.array([start]), deterministic=True)
+            obs, reward, terminated, truncated, info = env.step(action)
+            total += float(reward)
+            start, done = False, terminated or truncated
+        successes.append(float(info.get("is_success", 0.0)))
+        distances.append(float(info.get("distance", np.nan)))
+        returns.append(total)
+    env.close()
+    return {
+        "success_rate": float(np.mean(successes)),
+        "final_distance": float(np.mean(distances)),
+        "episode_return": float(np.mean(returns)),
+    }
+
+
+def run(algo: str, env_id: str, seed: int, steps: int, eval_freq: int, eval_episodes: int, out: str) -> str:
+    """One seed of one algorithm; returns the path of its CSV."""
+    import torch as th
+
+    th.set_num_threads(1)
+    import gymnasium as gym
+    from stable_baselines3 import TD3
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    from sb3_hiro import HIRO
+
+    params = hiro_hyperparams(env_id)
+    env = gym.make(env_id)
+    if algo == "td3":
+        noise = np.broadcast_to(np.asarray(params.get("exploration_noise", 1.0), dtype=np.float64), env.action_space.shape)
+        half = (env.action_space.high - env.action_space.low) / 2
+        model: Any = TD3(
+            "MlpPolicy",
+            env,
+            learning_rate=params.get("learning_rate", 1e-3),
+            buffer_size=params.get("buffer_size", 200_000),
+            learning_starts=params.get("learning_starts", 2500),
+            batch_size=params.get("batch_size", 100),
+            tau=params.get("tau", 0.005),
+            gamma=params.get("gamma", 0.99),
+            action_noise=NormalActionNoise(np.zeros_like(noise), noise / half),  # SB3 adds it in [-1, 1] units
+            policy_kwargs=params.get("policy_kwargs"),
+            seed=seed,
+        )
+    else:
+        model = HIRO("MlpPolicy", env, seed=seed, **{**params, **ALGOS[algo]})
+
+    path = Path(out) / "runs" / f"{algo}_seed{seed}.csv"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fields = ["algo", "seed", "step", "success_rate", "final_distance", "episode_return", "subgoal_final_distance", "wall_s"]
+    start = time.time()
+
+    class Evaluate(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.num_timesteps % eval_freq == 0:
+                self.write(self.num_timesteps)
+            return True
+
+        def write(self, step: int) -> None:
+            row = {"algo": algo, "seed": seed, "step": step, **evaluate(model, env_id, eval_episodes, seed)}
+            # the low level's distance to its subgoal at the windows' ends, averaged since the last evaluation
+            key = "rollout/subgoal_final_distance"
+            row["subgoal_final_distance"] = self.logger.name_to_value.pop(key, float("nan"))
+            self.logger.name_to_count.pop(key, None)
+            row["wall_s"] = round(time.time() - start, 1)
+            with open(path, "a", newline="") as f:
+                csv.DictWriter(f, fieldnames=fields).writerow(row)
+            print(f"{algo} seed {seed} step {step}: {row}", flush=True)
+
+    with open(path, "w", newline="") as f:
+        csv.DictWriter(f, fieldnames=fields).writeheader()
+    callback = Evaluate()
+    model.learn(steps, callback=callback, log_interval=None)
+    return str(path)
+
+
+def aggregate(out: str) -> list[dict[str, Any]]:
+    """Mean and standard error over seeds at each evaluation step, per algorithm."""
+    rows: dict[tuple[str, int], list[dict[str, str]]] = {}
+    for path in sorted((Path(out) / "runs").glob("*.csv")):
+        with open(path) as f:
+            for row in csv.DictReader(f):
+                rows.setdefault((row["algo"], int(row["step"])), []).append(row)
+    curves = []
+    for (algo, step), group in sorted(rows.items()):
+        entry: dict[str, Any] = {"algo": algo, "step": step, "n_seeds": len(group)}
+        for key in ("success_rate", "final_distance", "subgoal_final_distance"):
+            values = np.array([float(r[key]) for r in group])
+            entry[f"{key}_mean"] = float(np.nanmean(values)) if np.isfinite(values).any() else float("nan")
+            entry[f"{key}_se"] = float(np.nanstd(values) / np.sqrt(max(1, np.isfinite(values).sum())))
+        curves.append(entry)
+    with open(Path(out) / "curves.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(curves[0]))
+        writer.writeheader()
+        writer.writerows(curves)
+    return curves
+
+
+def plot(curves: list[dict[str, Any]], out: str, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    for algo in dict.fromkeys(c["algo"] for c in curves):
+        rows = [c for c in curves if c["algo"] == algo]
+        steps = np.array([r["step"] for r in rows])
+        for ax, key in zip(axes, ("success_rate", "final_distance"), strict=True):
+            mean = np.array([r[f"{key}_mean"] for r in rows])
+            se = np.array([r[f"{key}_se"] for r in rows])
+            ax.plot(steps, mean, label=f"{algo} ({rows[-1]['n_seeds']} seeds)")
+            ax.fill_between(steps, mean - se, mean + se, alpha=0.25)
+    axes[0].set_ylabel("success rate (final step, eval target)")
+    axes[1].set_ylabel("final distance to the eval target")
+    for ax in axes:
+        ax.set_xlabel("env steps")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylim(-0.02, 1.02)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(Path(out) / "curves.png", dpi=90)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--env", default="PointMaze-v0")
+    parser.add_argument("--algos", nargs="+", default=["hiro", "hiro_no_correction", "td3"], choices=sorted(ALGOS))
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    parser.add_argument("--steps", type=int, default=200_000)
+    parser.add_argument("--eval-freq", type=int, default=10_000)
+    parser.add_argument("--eval-episodes", type=int, default=10, help="the paper: 50; fewer on a CPU budget")
+    parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
+    parser.add_argument("--out", default="results/learning")
+    parser.add_argument("--plot-only", action="store_true")
+    args = parser.parse_args()
+
+    if not args.plot_only:
+        jobs = [(algo, seed) for seed in args.seeds for algo in args.algos]
+        with ProcessPoolExecutor(max_workers=args.workers) as pool:
+            futures = [
+                pool.submit(run, algo, args.env, seed, args.steps, args.eval_freq, args.eval_episodes, args.out)
+                for algo, seed in jobs
+            ]
+            for future in futures:
+                print("done:", future.result(), flush=True)
+    curves = aggregate(args.out)
+    plot(curves, args.out, f"{args.env}: mean ± standard error over seeds")
+    for algo in dict.fromkeys(c["algo"] for c in curves):
+        last = [c for c in curves if c["algo"] == algo][-1]
+        print(
+            f"{algo}: step {last['step']}, success {last['success_rate_mean']:.2f} ± {last['success_rate_se']:.2f}, "
+            f"final distance {last['final_distance_mean']:.2f} ({last['n_seeds']} seeds)"
+        )
+
+
+if __name__ == "__main__":
+    main()
