@@ -6,7 +6,6 @@ import os
 import shutil
 import subprocess
 import sys
-import zipfile
 from pathlib import Path
 
 import gymnasium as gym
@@ -227,8 +226,8 @@ def test_optimize_two_workers_share_one_sqlite_study(tmp_path: Path) -> None:
 
 
 # ---------------------------------------------------------------------- packaging
-def test_wheel_ships_hyperparams(tmp_path: Path) -> None:
-    """A non-editable install (a built wheel, installed with --target) finds the packaged hiro.yml."""
+def test_non_editable_install_ships_hyperparams(tmp_path: Path) -> None:
+    """A non-editable install (``pip install --target``, from a copy of the sources) finds the packaged hiro.yml."""
     source = tmp_path / "src"
     source.mkdir()
     for name in ("pyproject.toml", "setup.cfg", "README.md", "LICENSE"):
@@ -236,14 +235,10 @@ def test_wheel_ships_hyperparams(tmp_path: Path) -> None:
             shutil.copy(ROOT / name, source / name)
     for package in ("sb3_hiro", "sb3_hiro_envs"):
         shutil.copytree(ROOT / package, source / package, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
-    build = "from setuptools import build_meta; print(build_meta.build_wheel(r'%s'))" % (tmp_path / "dist")
-    check(subprocess.run([sys.executable, "-c", build], cwd=source, capture_output=True, text=True, timeout=120))
-    (wheel,) = (tmp_path / "dist").glob("*.whl")
-    with zipfile.ZipFile(wheel) as archive:
-        assert "sb3_hiro/hyperparams/hiro.yml" in archive.namelist()
     target = tmp_path / "target"
-    install = [sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-index", "--target", str(target), str(wheel)]
-    check(subprocess.run(install, capture_output=True, text=True, timeout=120))
+    install = [sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation", "--no-index"]
+    check(subprocess.run([*install, "--target", str(target), str(source)], capture_output=True, text=True, timeout=180))
+    assert (target / "sb3_hiro" / "hyperparams" / "hiro.yml").is_file()
     probe = "import sb3_hiro.zoo as zoo; print(zoo.DEFAULT_HYPERPARAMS, zoo.DEFAULT_HYPERPARAMS.is_file())"
     env = {**SUBPROCESS_ENV, "PYTHONPATH": str(target)}
     output = check(subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, env=env, capture_output=True, text=True))
