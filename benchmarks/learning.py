@@ -13,8 +13,9 @@ Usage::
     python benchmarks/learning.py --env PointMaze-v0 --algos hiro hiro_no_correction td3 \\
         --seeds 0 1 2 --steps 200000 --eval-freq 10000 --eval-episodes 10 --out results/pointmaze
 
-It writes ``runs/<algo>_seed<k>.csv`` (one row per evaluation), ``curves.csv`` (mean and standard
-error over seeds) and ``curves.png`` in ``--out``. ``--plot-only`` redraws from existing CSVs.
+It writes ``runs/<algo>_seed<k>.csv`` (one row per evaluation), ``models/<algo>_seed<k>.zip``,
+``curves.csv`` (mean and standard error over seeds) and ``curves.png`` in ``--out``.
+``--plot-only`` redraws from existing CSVs.
 """
 
 from __future__ import annotations
@@ -139,6 +140,7 @@ def run(algo: str, env_id: str, seed: int, steps: int, eval_freq: int, eval_epis
         csv.DictWriter(f, fieldnames=fields).writeheader()
     callback = Evaluate()
     model.learn(steps, callback=callback, log_interval=None)
+    model.save(Path(out) / "models" / f"{algo}_seed{seed}")
     return str(path)
 
 

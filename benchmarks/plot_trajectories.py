@@ -1,0 +1,98 @@
+"""
+Top-down map of a maze task with the agent's path in an evaluation episode and the subgoals the
+high level proposed (the picture of the paper's Figure 4).
+
+Usage::
+
+    python benchmarks/plot_trajectories.py --model results/pointmaze/models/hiro_seed0.zip \\
+        --env PointMaze-v0 --episodes 1 --out docs/figures/pointmaze_trajectory.png
+
+The subgoals are drawn where the high level placed them (``s_t + g_t`` on x, y, the absolute
+position that the goal transition h keeps fixed), numbered in the order proposed.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import sb3_hiro  # noqa: F401  (registers the envs)
+from sb3_hiro import HIRO
+
+
+def rollout(model: HIRO, env: gym.Env, seed: int) -> dict[str, Any]:
+    """One deterministic episode: the agent's x, y at each step and each new subgoal's x, y."""
+    obs, _ = env.reset(seed=seed)
+    positions, subgoals = [obs[:2].copy()], []
+    state, start, done, info = None, True, False, {}
+    while not done:
+        action, state = model.predict(obs, state=state, episode_start=np.array([start]), deterministic=True)
+        if state[1][0] == 1:  # a goal was set at this step
+            subgoals.append(state[0][0, :2].copy())
+        obs, _, terminated, truncated, info = env.step(action)
+        positions.append(obs[:2].copy())
+        start, done = False, terminated or truncated
+    return {"positions": np.array(positions), "subgoals": np.array(subgoals), "info": info}
+
+
+def draw_layout(ax: Any, env: gym.Env) -> None:
+    """Walls (grey), chasm (black) and movable blocks (red) of a maze env, top-down."""
+    from matplotlib.patches import Rectangle
+
+    unwrapped = env.unwrapped
+    layout, size = unwrapped.layout, unwrapped.agent.cell_size
+    rows, cols = layout.shape
+    for i in range(rows):
+        for j in range(cols):
+            x, y = layout.cell_center(i, j, size)
+            cell = layout.grid[i][j]
+            colour = {1: "0.45", -1: "black"}.get(cell) if not isinstance(cell, str) else ("tab:red" if cell != "r" else None)
+            if colour is not None:
+                ax.add_patch(Rectangle((x - size / 2, y - size / 2), size, size, color=colour, alpha=0.8 if cell != 1 else 1))
+    x_min, x_max, y_min, y_max = layout.bounds(size)
+    ax.set_xlim(x_min, x_max)
+    ax.set_ylim(y_min, y_max)
+    ax.set_aspect("equal")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--model", required=True, help="a saved HIRO model (.zip)")
+    parser.add_argument("--env", default="PointMaze-v0")
+    parser.add_argument("--episodes", type=int, default=1)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", default="trajectory.png")
+    args = parser.parse_args()
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    model = HIRO.load(args.model, custom_objects={"buffer_size": 1, "high_buffer_size": 1})
+    env = gym.make(args.env, evaluate=True)
+    fig, axes = plt.subplots(1, args.episodes, figsize=(4.2 * args.episodes, 4.2), squeeze=False)
+    for k, ax in enumerate(axes[0]):
+        result = rollout(model, env, args.seed + k)
+        draw_layout(ax, env)
+        path, subgoals = result["positions"], result["subgoals"]
+        ax.plot(path[:, 0], path[:, 1], color="tab:blue", lw=1.5, label="agent")
+        ax.scatter(subgoals[:, 0], subgoals[:, 1], color="tab:orange", s=18, zorder=3, label="subgoals")
+        for n, (x, y) in enumerate(subgoals):
+            ax.annotate(str(n), (x, y), fontsize=6, color="tab:orange", xytext=(2, 2), textcoords="offset points")
+        target = env.unwrapped.target
+        ax.scatter([target[0]], [target[1]], marker="*", s=180, color="tab:green", zorder=4, label="target")
+        ax.scatter([path[0, 0]], [path[0, 1]], marker="o", s=40, color="black", zorder=4, label="start")
+        success = bool(result["info"].get("is_success", False))
+        ax.set_title(f"{args.env} episode {k}: {'success' if success else 'no success'}", fontsize=9)
+    axes[0][0].legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(args.out, dpi=100)
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
