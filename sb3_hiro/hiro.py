@@ -349,6 +349,12 @@ class HIRO(OffPolicyAlgorithm):
                 correction_std_scale=self.correction_std_scale,
             )
         self.high_replay_buffer.set_low_level_actor(self.policy.actor)
+        mode_dependent = (th.nn.modules.dropout._DropoutNd, th.nn.modules.batchnorm._NormBase)
+        self._mode_dependent_policies = [
+            policy
+            for policy in (self.policy, self.high_policy)
+            if any(isinstance(module, mode_dependent) for module in policy.modules())
+        ]
 
         # the background high-level job (overlap_high_level): copies of the actors it reads while
         # the main thread goes on acting and training, and its own random generator
@@ -393,8 +399,9 @@ class HIRO(OffPolicyAlgorithm):
                 group["lr"] = schedule(progress_remaining)
 
     def _set_training_mode(self, mode: bool) -> None:
-        # nn.Module.train() walks every submodule: only call it when the mode changes
-        for policy in (self.policy, self.high_policy):
+        # nn.Module.train() walks every submodule (about 1 ms per env step for both levels): only
+        # switch policies whose output depends on the mode (dropout, batch norm), as SB3 would
+        for policy in self._mode_dependent_policies:
             if policy.training != mode:
                 policy.set_training_mode(mode)
 
@@ -807,6 +814,7 @@ class HIRO(OffPolicyAlgorithm):
             "_acting_high_actor",
             "_correction_actor",
             "_high_generator",
+            "_mode_dependent_policies",
         ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
