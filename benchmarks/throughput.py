@@ -161,6 +161,30 @@ def correction_loop_ratio(model: HIRO, batch_size: int = 100, repeats: int = 5) 
     return results[0], results[1]
 
 
+def _full_buffers_rss(env_id: str, queue: Any) -> None:
+    """Child process: HIRO with the default buffers, trained a little, then every buffer page written."""
+    model = make_hiro(env_id, 500, 0)
+    model.learn(1000)
+    for buffer in (model.replay_buffer, model.high_replay_buffer):
+        for value in vars(buffer).values():
+            if isinstance(value, np.ndarray):
+                value.fill(1)  # as full as after 2M steps: every page resident
+    queue.put(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+
+
+def full_buffers_peak_rss(env_id: str) -> float:
+    """Peak RSS (MB) of a HIRO process whose default-size replay buffers are full."""
+    import multiprocessing
+
+    context = multiprocessing.get_context("spawn")
+    queue = context.Queue()
+    process = context.Process(target=_full_buffers_rss, args=(env_id, queue))
+    process.start()
+    rss = queue.get()
+    process.join()
+    return rss
+
+
 def git_commit() -> str:
     try:
         out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
@@ -215,7 +239,8 @@ def main() -> None:
         f"correction of a batch of 100 windows: batched {1000 * batched:.1f} ms, loop over candidates "
         f"{1000 * looped:.1f} ms (batched is {looped / batched:.1f}x faster)"
     )
-    print(f"peak RSS of this process: {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
+    rss = full_buffers_peak_rss(args.env)
+    print(f"peak RSS of a HIRO process with full default buffers (200k transitions, 200k windows): {rss:.0f} MB")
 
 
 if __name__ == "__main__":
