@@ -12,7 +12,7 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.common.vec_env import VecNormalize
 
-from sb3_hiro.correction import CORRECTIONS, off_policy_correction
+from sb3_hiro.correction import CORRECTIONS, fun_transition_goals, off_policy_correction
 from sb3_hiro.goals import GoalSpec, LowLevelInput
 
 
@@ -29,6 +29,7 @@ class WindowSamples(NamedTuple):
     window_actions: th.Tensor  # a_t .. a_{t+c-1} scaled to [-1, 1], (B, c, A)
     window_lengths: th.Tensor  # valid steps, (B,)
     final_goal_dims: th.Tensor  # goal dims of s_{t+c}, (B, G)
+    behaviour_log_probs: th.Tensor | None = None  # -sum_i ||a_i - mu_beta(s_i, g_i)||^2, (B,); "importance" only
 
 
 class HierarchicalReplayBuffer(ReplayBuffer):
@@ -57,7 +58,9 @@ class HierarchicalReplayBuffer(ReplayBuffer):
     :param c: the window length, the paper's c
     :param low_action_dim: size of the low-level action
     :param goal_spec: the resolved goal spec (goal dims, their ranges, the low level's view)
-    :param correction: ``"sampling"`` (the paper's correction) or ``None`` (no correction)
+    :param correction: ``"sampling"`` (the paper's correction), ``None`` (no correction), ``"fun"``
+        (FuN's transition policy gradient: one sample around ``s_{t+c} - s_t``) or ``"importance"``
+        (the appendix's importance-based relabelling; needs ``behaviour_log_probs`` in :meth:`add`)
     :param n_correction_samples: number of Gaussian candidates (the release: 8, so 10 in all)
     :param correction_std_scale: their standard deviation in units of the goal half-range (the release: 0.5)
     """
@@ -65,6 +68,7 @@ class HierarchicalReplayBuffer(ReplayBuffer):
     window_observations: np.ndarray
     window_actions: np.ndarray
     window_lengths: np.ndarray
+    window_behaviour_log_probs: np.ndarray
 
     def __init__(
         self,
@@ -105,6 +109,7 @@ class HierarchicalReplayBuffer(ReplayBuffer):
         self.window_observations = np.zeros((self.buffer_size, c, obs_dim), dtype=np.float32)
         self.window_actions = np.zeros((self.buffer_size, c, low_action_dim), dtype=np.float32)
         self.window_lengths = np.zeros((self.buffer_size,), dtype=np.int64)
+        self.window_behaviour_log_probs = np.zeros((self.buffer_size,), dtype=np.float32)
         self.low_actor: Callable[[th.Tensor], th.Tensor] | None = None
         #: statistics of the last correction: how often each candidate won, mean shift from g_t
         self.last_correction_stats: dict[str, float] = {}
@@ -134,6 +139,7 @@ class HierarchicalReplayBuffer(ReplayBuffer):
         window_observations: np.ndarray,
         window_actions: np.ndarray,
         window_lengths: np.ndarray,
+        behaviour_log_probs: np.ndarray | None = None,
     ) -> None:
         """
         Store k finished windows at once (k may be 0).
@@ -147,6 +153,8 @@ class HierarchicalReplayBuffer(ReplayBuffer):
         :param window_observations: s_t .. s_{t+c-1}, shape (k, c, obs_dim), rows past the length unused
         :param window_actions: a_t .. a_{t+c-1} scaled to [-1, 1], shape (k, c, action_dim)
         :param window_lengths: number of valid steps of each window, shape (k,)
+        :param behaviour_log_probs: ``-sum_i ||a_i - mu_beta(s_i, g_i)||^2`` of each window under the
+            actor that acted (0 for the warm-up's uniform actions), shape (k,); for ``"importance"``
         """
         k = len(obs)
         if k == 0:
@@ -163,6 +171,8 @@ class HierarchicalReplayBuffer(ReplayBuffer):
         self.window_observations[idx] = window_observations
         self.window_actions[idx] = window_actions
         self.window_lengths[idx] = window_lengths
+        if behaviour_log_probs is not None:
+            self.window_behaviour_log_probs[idx] = behaviour_log_probs
         if self.pos + k >= self.buffer_size:
             self.full = True
         self.pos = int((self.pos + k) % self.buffer_size)
@@ -191,6 +201,9 @@ class HierarchicalReplayBuffer(ReplayBuffer):
             window_actions=self.to_torch(self.window_actions[batch_inds]),
             window_lengths=self.to_torch(self.window_lengths[batch_inds]),
             final_goal_dims=self.low_input.goal_dims(self.to_torch(self.next_observations[batch_inds, 0])),
+            behaviour_log_probs=(
+                self.to_torch(self.window_behaviour_log_probs[batch_inds]) if self.correction == "importance" else None
+            ),
         )
 
     def relabel(
@@ -209,7 +222,12 @@ class HierarchicalReplayBuffer(ReplayBuffer):
         :return: the samples and the correction's statistics (empty without correction)
         """
         goals, stats = windows.goals, {}
-        if self.correction is not None:
+        if self.correction == "fun":
+            achieved_change = windows.final_goal_dims - windows.state_goal_dims[:, 0]
+            corrected = fun_transition_goals(achieved_change, self.to_torch(self.goal_spec.half_range), generator=generator)
+            stats = {"mean_shift": (corrected - goals).norm(dim=-1).mean().item()}
+            goals = corrected
+        elif self.correction is not None:
             low_actor = low_actor or self.low_actor
             if low_actor is None:
                 raise RuntimeError("The correction needs the low-level actor: call set_low_level_actor() first")
@@ -225,6 +243,7 @@ class HierarchicalReplayBuffer(ReplayBuffer):
                 n_samples=self.n_correction_samples,
                 std_scale=self.correction_std_scale,
                 generator=generator,
+                behaviour_log_probs=windows.behaviour_log_probs,
             )
             stats = {
                 "original_goal_rate": (best == 0).float().mean().item(),

@@ -15,6 +15,16 @@ goal range; actions are compared in units of the action half-range.
 
 Every candidate of every transition at every step goes through the low-level actor in one batched
 call: ``K x B x c`` rows, no Python loop.
+
+Two variants the paper compares against (``HIRO(correction=...)``):
+
+- ``"fun"``: FuN's transition policy gradient (appendix, "Benchmark Details, FuN"): the goal is
+  replaced by ONE sample of ``N(s_{t+c} - s_t, (0.1 * half_range)^2)``, clipped to the goal range,
+  without looking at the low-level policy (:func:`fun_transition_goals`).
+- ``"importance"``: importance-based action relabelling (appendix A, eq. "imp_act_reb"): over the
+  same 10 candidates, ``argmin (sum_i log mu_lo(a_i|s_i,g~_i) - log mu_beta(a_i|s_i,g_i))^2``, the
+  candidate whose importance weight w.r.t. the behaviour policy that collected the window is closest
+  to 1 (``behaviour_log_probs`` of :func:`off_policy_correction`).
 """
 
 from __future__ import annotations
@@ -26,7 +36,32 @@ import torch as th
 from sb3_hiro.goals import goal_transition
 
 #: The correction methods of :class:`sb3_hiro.HIRO` (``None`` is the no-correction ablation).
-CORRECTIONS = ("sampling", None)
+CORRECTIONS = ("sampling", None, "fun", "importance")
+
+#: std of FuN's transition-policy-gradient goal, in units of the goal half-range (paper appendix: 0.1)
+FUN_STD_SCALE = 0.1
+
+
+def fun_transition_goals(
+    achieved_change: th.Tensor,
+    half_range: th.Tensor,
+    std_scale: float = FUN_STD_SCALE,
+    generator: th.Generator | None = None,
+) -> th.Tensor:
+    """
+    FuN's transition policy gradient as the paper's appendix runs it: replace ``g_t`` by one sample of
+    ``N(s_{t+c} - s_t, (std_scale * half_range)^2)`` per dim, clipped to the goal range. The high
+    level is thus trained as if the low level reached (a neighbourhood of) its goals.
+
+    :param achieved_change: s_{t+c} - s_t on the goal dims, shape (B, G)
+    :param half_range: goal half-range, shape (G,)
+    :param std_scale: the std in units of ``half_range`` (the paper: 0.1)
+    :param generator: torch random generator for the sample
+    :return: the relabelled goals, shape (B, G)
+    """
+    noise = th.randn(achieved_change.shape, generator=generator, device=achieved_change.device, dtype=achieved_change.dtype)
+    goals = achieved_change + noise * (std_scale * half_range)
+    return th.maximum(th.minimum(goals, half_range), -half_range)
 
 
 def correction_candidates(
@@ -103,9 +138,14 @@ def off_policy_correction(
     n_samples: int = 8,
     std_scale: float = 0.5,
     generator: th.Generator | None = None,
+    behaviour_log_probs: th.Tensor | None = None,
 ) -> tuple[th.Tensor, th.Tensor]:
     """
     Relabel high-level goals with the candidate that best explains the stored low-level actions.
+
+    With ``behaviour_log_probs`` (the importance-based variant of the appendix), the winner is instead
+    the candidate whose log-probability is closest to the behaviour policy's,
+    ``argmin_k (score_k - behaviour_log_probs)^2``: an importance weight as close to 1 as possible.
 
     :param low_actor: the current low-level actor, mapping ``[state, goal]`` rows to actions in [-1, 1]
     :param low_states: the low level's view of s_t .. s_{t+c-1}, shape (B, c, S)
@@ -118,6 +158,8 @@ def off_policy_correction(
     :param n_samples: number of Gaussian candidates (the release: 8)
     :param std_scale: their standard deviation in units of ``half_range`` (the release: 0.5)
     :param generator: torch random generator for the Gaussian candidates
+    :param behaviour_log_probs: ``-sum_i ||a_i - mu_beta(s_i, g_i)||^2`` of each window under the
+        policy that collected it (same units as the scores), shape (B,); ``None``: the paper's argmax
     :return: the corrected goals (B, G) and the index of the winning candidate (B,)
         (0: the original goal, 1: s_{t+c} - s_t, 2..: a Gaussian sample)
     """
@@ -125,6 +167,25 @@ def off_policy_correction(
     candidates = correction_candidates(original_goals, achieved_change, half_range, n_samples, std_scale, generator)
     with th.no_grad():
         scores = candidate_log_probs(low_actor, low_states, state_goal_dims, actions, lengths, candidates)
-    best = scores.argmax(dim=0)
+    if behaviour_log_probs is None:
+        best = scores.argmax(dim=0)
+    else:
+        best = importance_relabelling_choice(scores, behaviour_log_probs)
     corrected = candidates.gather(0, best.view(1, -1, 1).expand(1, -1, candidates.shape[-1])).squeeze(0)
     return corrected, best
+
+
+def importance_relabelling_choice(scores: th.Tensor, behaviour_log_probs: th.Tensor) -> th.Tensor:
+    """
+    Importance-based action relabelling, appendix A of the paper:
+    ``g~ = argmin_g (sum_i log mu_lo(a_i|s_i,g_i) - log mu_beta(a_i|s_i,g_i))^2``.
+
+    Both log-probabilities are Gaussian with the same (exploration) covariance, so the constants
+    cancel in the log-ratio and the common factor 1/(2 sigma^2) does not change the argmin: the
+    log-ratio is taken on the scores of eq. (5), ``-sum_i ||a_i - mu(s_i, g_i)||^2``.
+
+    :param scores: the current policy's scores of each candidate, shape (K, B)
+    :param behaviour_log_probs: the behaviour policy's score of each window, shape (B,)
+    :return: the index of the winning candidate, shape (B,)
+    """
+    return ((scores - behaviour_log_probs.unsqueeze(0)) ** 2).argmin(dim=0)

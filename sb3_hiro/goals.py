@@ -55,6 +55,46 @@ def intrinsic_reward(state: ArrayT, goal: ArrayT, next_state: ArrayT) -> ArrayT:
     return -(((goal_transition(state, goal, next_state) ** 2).sum(-1) + REWARD_EPS) ** 0.5)
 
 
+def cosine_intrinsic_reward(state: ArrayT, goal: ArrayT, next_state: ArrayT) -> ArrayT:
+    """
+    FuN's directional reward (Vezhnevets et al., 2017), as the paper's FuN ablation replaces eq. (3)
+    with it: the cosine similarity between the achieved change and the goal,
+    ``r = cos(s' - s, g) = (s' - s) . g / (||s' - s|| ||g||)``, in [-1, 1].
+
+    FuN averages ``cos(s_t - s_{t-i}, g_{t-i})`` over the last c steps; with HIRO's goal transition h,
+    ``g_t`` already is the remaining change towards the window's subgoal, so the one-step form only
+    needs ``(s_t, g_t, s_{t+1})`` like eq. (3). ``1e-10`` is added under each square root (0 when
+    the state does not move or the goal is 0).
+
+    :param state: goal dims of s_t, shape (..., goal_dim)
+    :param goal: the relative goal g_t, shape (..., goal_dim)
+    :param next_state: goal dims of s_{t+1}, shape (..., goal_dim)
+    :return: the reward, shape (...)
+    """
+    change = next_state - state
+    norms = (((change**2).sum(-1) + REWARD_EPS) ** 0.5) * (((goal**2).sum(-1) + REWARD_EPS) ** 0.5)
+    return (change * goal).sum(-1) / norms
+
+
+def sparse_intrinsic_reward(state: ArrayT, goal: ArrayT, next_state: ArrayT, radius: float = 1.0) -> ArrayT:
+    """
+    A thresholded version of eq. (3): ``r = 0`` if ``||s + g - s'||_2 < radius``, else ``-1``.
+
+    :param state: goal dims of s_t, shape (..., goal_dim)
+    :param goal: the relative goal g_t, shape (..., goal_dim)
+    :param next_state: goal dims of s_{t+1}, shape (..., goal_dim)
+    :param radius: the distance (goal units) within which the goal counts as reached
+    :return: the reward, 0 or -1, shape (...)
+    """
+    distance = ((goal_transition(state, goal, next_state) ** 2).sum(-1)) ** 0.5
+    return (distance >= radius) * -1.0
+
+
+#: The low-level rewards of :class:`sb3_hiro.HIRO` (``intrinsic_reward=...``): the paper's eq. (3),
+#: FuN's cosine similarity and a sparse (thresholded) one.
+INTRINSIC_REWARDS = {"l2": intrinsic_reward, "cosine": cosine_intrinsic_reward, "sparse": sparse_intrinsic_reward}
+
+
 def _as_int_tuple(values: Sequence[int] | np.ndarray, name: str) -> tuple[int, ...]:
     try:
         return tuple(int(v) for v in values)

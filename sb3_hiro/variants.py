@@ -1,0 +1,189 @@
+"""
+The variants and ablations of HIRO that the paper evaluates (section 5 "Ablative Analysis", Table 1
+and the appendix "Benchmark Details, FuN"), as the pieces :class:`sb3_hiro.HIRO` switches on.
+
+All are off by default; the defaults are the authors' release.
+
+- lower-level goal relabelling (HER-style, "With lower-level re-labelling"):
+  :class:`GoalRelabelReplayBuffer`, ``HIRO(low_relabel_fraction=...)``
+- low-level pre-training with Gaussian goals, then frozen ("With pre-training"):
+  :func:`pretraining_goals`, ``HIRO(low_pretrain_steps=..., freeze_low_level=True)``
+- the behaviour policy's log-probability of the low-level actions, for the appendix's
+  importance-based relabelling: :func:`behaviour_log_probs`, ``HIRO(correction="importance")``
+
+The FuN correction and FuN's cosine reward are pure functions next to the paper's own:
+:func:`sb3_hiro.correction.fun_transition_goals`, :func:`sb3_hiro.goals.cosine_intrinsic_reward`.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.type_aliases import ReplayBufferSamples
+from stable_baselines3.common.vec_env import VecNormalize
+
+from sb3_hiro.goals import INTRINSIC_REWARDS, goal_transition
+
+#: Default std of the pre-training goals, in units of the goal half-range (the paper only says
+#: "goals sampled from a Gaussian"; 0.5 is the spread the correction's candidates use).
+PRETRAIN_GOAL_STD_SCALE = 0.5
+
+
+def make_intrinsic_reward(name: str, sparse_reward_radius: float = 1.0) -> Callable[..., Any]:
+    """
+    The low level's reward function ``r(s, g, s')`` named ``name`` (see ``sb3_hiro.goals.INTRINSIC_REWARDS``).
+
+    :param name: ``"l2"`` (the paper's eq. (3)), ``"cosine"`` (FuN) or ``"sparse"``
+    :param sparse_reward_radius: the radius of ``"sparse"`` (goal units)
+    :return: a function of (goal dims of s, goal, goal dims of s'), on numpy arrays or tensors
+    """
+    if name not in INTRINSIC_REWARDS:
+        raise ValueError(f"Unknown intrinsic_reward={name!r}; allowed values are {list(INTRINSIC_REWARDS)}")
+    if name == "sparse":
+        return functools.partial(INTRINSIC_REWARDS["sparse"], radius=sparse_reward_radius)
+    return INTRINSIC_REWARDS[name]
+
+
+def uniform_goals(n: int, half_range: np.ndarray) -> np.ndarray:
+    """``n`` goals drawn uniformly from the goal range ``[-half_range, half_range]``, shape (n, G)."""
+    return (np.random.uniform(-1.0, 1.0, size=(n, len(half_range))) * half_range).astype(np.float32)
+
+
+def pretraining_goals(n: int, half_range: np.ndarray, std_scale: float = PRETRAIN_GOAL_STD_SCALE) -> np.ndarray:
+    """
+    Goals of the low level's pre-training: ``N(0, (std_scale * half_range)^2)`` per dim, clipped to the
+    goal range (the paper: "pre-train the lower-level policy for 2M steps (using goals sampled from a
+    Gaussian)").
+
+    :param n: number of goals
+    :param half_range: goal half-range, shape (G,)
+    :param std_scale: the std in units of ``half_range``
+    :return: the goals, shape (n, G)
+    """
+    goals = np.random.normal(size=(n, len(half_range))) * (std_scale * half_range)
+    return np.clip(goals, -half_range, half_range).astype(np.float32)
+
+
+def behaviour_log_probs(low_actor: th.nn.Module, low_obs: np.ndarray, scaled_action: np.ndarray) -> np.ndarray:
+    """
+    One step's term of the behaviour policy's log-probability, in eq. (5)'s units:
+    ``-||a - mu_beta(s, g)||^2`` with actions scaled to [-1, 1], ``mu_beta`` the actor that acted.
+
+    :param low_actor: the low-level actor that chose the action (before its exploration noise)
+    :param low_obs: the low level's inputs ``[state, goal]``, shape (n, S + G)
+    :param scaled_action: the actions taken, scaled to [-1, 1], shape (n, A)
+    :return: shape (n,)
+    """
+    with th.no_grad():
+        device = next(low_actor.parameters()).device
+        mean = low_actor(th.as_tensor(low_obs, device=device)).cpu().numpy()
+    return -((scaled_action - mean) ** 2).sum(-1).astype(np.float32)
+
+
+class GoalRelabelReplayBuffer(ReplayBuffer):
+    """
+    The low level's replay buffer with HER-style goal relabelling (the paper's ablation "With
+    lower-level re-labelling": "re-labeling experiences with randomly sampled goals").
+
+    At sample time a fraction ``relabel_fraction`` of the transitions (each one independently) gets a
+    new goal ``g~`` drawn uniformly from the goal range; its next goal becomes ``h(s, g~, s')`` and its
+    reward ``r(s, g~, s')`` is recomputed. The stored transitions are never overwritten. For this the
+    buffer also stores the raw goal dims of s and s' (the low level's input may zero some of them).
+
+    The goal is the last ``goal_dim`` entries of the low level's input ``[state, goal]``.
+
+    :param buffer_size: maximum number of transitions (per env)
+    :param observation_space: the low level's input space
+    :param action_space: the env's action space
+    :param device: PyTorch device of the samples
+    :param n_envs: number of parallel envs
+    :param optimize_memory_usage: not supported (must be False)
+    :param handle_timeout_termination: treat time-limit ends as non-terminal
+    :param goal_half_range: the goal half-range, shape (G,)
+    :param relabel_fraction: probability that a sampled transition is relabelled, in [0, 1]
+    :param intrinsic_reward: the reward to recompute (``"l2"``, ``"cosine"`` or ``"sparse"``)
+    :param sparse_reward_radius: the radius of the ``"sparse"`` reward
+    """
+
+    state_goal_dims: np.ndarray
+    next_state_goal_dims: np.ndarray
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        device: th.device | str = "auto",
+        n_envs: int = 1,
+        optimize_memory_usage: bool = False,
+        handle_timeout_termination: bool = True,
+        goal_half_range: Sequence[float] | np.ndarray = (1.0,),
+        relabel_fraction: float = 0.0,
+        intrinsic_reward: str = "l2",
+        sparse_reward_radius: float = 1.0,
+    ):
+        if optimize_memory_usage:
+            raise ValueError("GoalRelabelReplayBuffer does not support optimize_memory_usage=True")
+        if not 0.0 <= relabel_fraction <= 1.0:
+            raise ValueError(f"`low_relabel_fraction` must be in [0, 1], got {relabel_fraction!r}")
+        make_intrinsic_reward(intrinsic_reward)  # checks the name
+        super().__init__(buffer_size, observation_space, action_space, device, n_envs, False, handle_timeout_termination)
+        self.goal_half_range = np.asarray(goal_half_range, dtype=np.float32)
+        self.goal_dim = len(self.goal_half_range)
+        self.relabel_fraction = float(relabel_fraction)
+        self.intrinsic_reward = intrinsic_reward
+        self.sparse_reward_radius = sparse_reward_radius
+        self.state_goal_dims = np.zeros((self.buffer_size, self.n_envs, self.goal_dim), dtype=np.float32)
+        self.next_state_goal_dims = np.zeros_like(self.state_goal_dims)
+        #: which transitions of the last sampled batch were relabelled
+        self.last_relabelled = np.zeros(0, dtype=bool)
+
+    def add(  # type: ignore[override]
+        self,
+        obs: np.ndarray,
+        next_obs: np.ndarray,
+        action: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        infos: list[dict[str, Any]],
+        state_goal_dims: np.ndarray | None = None,
+        next_state_goal_dims: np.ndarray | None = None,
+    ) -> None:
+        """
+        SB3's ``add``, plus the raw goal dims of s and s' (shape (n_envs, G) each), which relabelling needs.
+        """
+        if state_goal_dims is None or next_state_goal_dims is None:
+            raise ValueError("GoalRelabelReplayBuffer.add needs state_goal_dims and next_state_goal_dims")
+        self.state_goal_dims[self.pos] = state_goal_dims
+        self.next_state_goal_dims[self.pos] = next_state_goal_dims
+        super().add(obs, next_obs, action, reward, done, infos)
+
+    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ReplayBufferSamples:
+        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
+        obs = self.observations[batch_inds, env_indices, :].copy()
+        next_obs = self.next_observations[batch_inds, env_indices, :].copy()
+        rewards = self.rewards[batch_inds, env_indices].reshape(-1, 1).copy()
+        relabel = np.random.random(len(batch_inds)) < self.relabel_fraction
+        if relabel.any():
+            rows, envs = batch_inds[relabel], env_indices[relabel]
+            state, next_state = self.state_goal_dims[rows, envs], self.next_state_goal_dims[rows, envs]
+            goals = uniform_goals(int(relabel.sum()), self.goal_half_range)
+            reward_fn = make_intrinsic_reward(self.intrinsic_reward, self.sparse_reward_radius)
+            obs[relabel, -self.goal_dim :] = goals
+            next_obs[relabel, -self.goal_dim :] = goal_transition(state, goals, next_state)
+            rewards[relabel, 0] = reward_fn(state, goals, next_state)
+        self.last_relabelled = relabel
+        data = (
+            self._normalize_obs(obs, env),
+            self.actions[batch_inds, env_indices, :],
+            self._normalize_obs(next_obs, env),
+            (self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])).reshape(-1, 1),
+            self._normalize_reward(rewards, env),
+        )
+        return ReplayBufferSamples(*tuple(map(self.to_torch, data)))
