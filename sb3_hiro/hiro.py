@@ -521,6 +521,8 @@ class HIRO(OffPolicyAlgorithm):
     ) -> tuple[int, BaseCallback]:
         last_obs = self._last_obs
         result = super()._setup_learn(total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar)
+        if reset_num_timesteps:
+            self._high_update_marker = None  # the high-level update schedule restarts with num_timesteps
         if self._rollout_state is None or self._last_obs is not last_obs:
             self._reset_rollout_state()
         self._join_high_updates()

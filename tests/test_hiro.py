@@ -28,6 +28,14 @@ def test_learn_runs_and_logs_both_levels(n_envs):
     assert model._n_updates > 0
 
 
+def test_a_second_learn_call_restarts_the_high_level_schedule():
+    model = make_model()
+    model.learn(300)
+    first = model._n_high_updates
+    model.learn(300)  # reset_num_timesteps=True: num_timesteps starts again at 0
+    assert model._n_high_updates - first == first
+
+
 def test_learn_with_terminating_episodes_and_progress_bar():
     env = make_vec_env(lambda: TinyPointEnv(terminate_at_target=True), n_envs=2, seed=1)
     model = HIRO("MlpPolicy", env, seed=1, c=3, **SMALL)
