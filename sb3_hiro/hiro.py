@@ -31,9 +31,10 @@ from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.td3.policies import TD3Policy
 from torch.nn import functional as F
 
+from sb3_hiro import variants
 from sb3_hiro.buffers import HierarchicalReplayBuffer
 from sb3_hiro.correction import CORRECTIONS
-from sb3_hiro.goals import GoalSpec, LowLevelInput, goal_transition, intrinsic_reward
+from sb3_hiro.goals import INTRINSIC_REWARDS, GoalSpec, LowLevelInput, goal_transition
 from sb3_hiro.policies import MlpPolicy
 
 SelfHIRO = TypeVar("SelfHIRO", bound="HIRO")
@@ -100,9 +101,27 @@ class HIRO(OffPolicyAlgorithm):
         a float or one value per action dim
     :param high_exploration_noise: std of the high level's Gaussian exploration noise (goal units)
     :param reward_scale: scale of the high level's reward, ``reward_scale * sum of env rewards``
-    :param correction: ``"sampling"``: the paper's off-policy correction; ``None``: no correction
+    :param correction: ``"sampling"``: the paper's off-policy correction; ``None``: no correction;
+        ``"fun"``: FuN's transition policy gradient (the goal replaced by one sample of
+        ``N(s_{t+c} - s_t, (0.1 * half_range)^2)``, clipped); ``"importance"``: the appendix's
+        importance-based relabelling (the candidate minimising the squared log-ratio of the current
+        and the behaviour low-level policy; costs one more low-level actor pass per env step)
     :param n_correction_samples: Gaussian candidates of the correction (10 candidates in all)
-    :param correction_std_scale: their std in units of the goal half-range
+    :param correction_std_scale: their std in units of the goal half-range ("sampling", "importance")
+    :param intrinsic_reward: the low level's reward: ``"l2"`` (the paper's ``-||s + g - s'||``),
+        ``"cosine"`` (FuN's ``cos(s' - s, g)``) or ``"sparse"`` (0 within ``sparse_reward_radius`` of
+        the subgoal ``s + g``, else -1)
+    :param sparse_reward_radius: the radius of the ``"sparse"`` reward (goal units)
+    :param low_relabel_fraction: the HER-style ablation: the fraction of sampled low-level
+        transitions relabelled with a goal drawn uniformly from the goal range, their next goal and
+        reward recomputed (:class:`sb3_hiro.variants.GoalRelabelReplayBuffer`); 0: no relabelling
+    :param low_pretrain_steps: the pre-training ablation: for the first ``low_pretrain_steps`` env
+        steps the low level trains alone, on goals drawn from ``N(0, (pretrain_goal_std_scale *
+        half_range)^2)`` (clipped) every ``c`` steps instead of the high level's, which neither stores
+        windows nor trains meanwhile (the paper: 2M steps). The warm-up (``learning_starts``) counts in.
+    :param pretrain_goal_std_scale: the std of the pre-training goals, in units of the goal half-range
+    :param freeze_low_level: after ``low_pretrain_steps``, no more low-level updates, and the low level
+        acts without exploration noise (the paper's pre-training variant)
     :param critic_loss: ``"huber"`` (the release, delta 1) or ``"mse"`` (SB3's TD3)
     :param overlap_high_level: run the high level's correction and updates on a background thread,
         overlapped with the next env steps and low-level updates (a second CPU core, or the GPU's
@@ -164,6 +183,12 @@ class HIRO(OffPolicyAlgorithm):
         correction: str | None = "sampling",
         n_correction_samples: int = 8,
         correction_std_scale: float = 0.5,
+        intrinsic_reward: str = "l2",
+        sparse_reward_radius: float = 1.0,
+        low_relabel_fraction: float = 0.0,
+        low_pretrain_steps: int = 0,
+        pretrain_goal_std_scale: float = variants.PRETRAIN_GOAL_STD_SCALE,
+        freeze_low_level: bool = False,
         critic_loss: str = "huber",
         overlap_high_level: bool = True,
         action_noise: ActionNoise | None = None,
@@ -222,6 +247,12 @@ class HIRO(OffPolicyAlgorithm):
         self.correction = correction
         self.n_correction_samples = n_correction_samples
         self.correction_std_scale = correction_std_scale
+        self.intrinsic_reward = intrinsic_reward
+        self.sparse_reward_radius = sparse_reward_radius
+        self.low_relabel_fraction = low_relabel_fraction
+        self.low_pretrain_steps = low_pretrain_steps
+        self.pretrain_goal_std_scale = pretrain_goal_std_scale
+        self.freeze_low_level = freeze_low_level
         self.critic_loss = critic_loss
         self.overlap_high_level = overlap_high_level
         self.high_policy_kwargs = high_policy_kwargs
@@ -258,6 +289,23 @@ class HIRO(OffPolicyAlgorithm):
             raise ValueError(f"Unknown critic_loss={self.critic_loss!r}; allowed values are {list(CRITIC_LOSSES)}")
         if self.n_correction_samples < 0:
             raise ValueError(f"`n_correction_samples` must be >= 0, got {self.n_correction_samples}")
+        if self.intrinsic_reward not in INTRINSIC_REWARDS:
+            raise ValueError(
+                f"Unknown intrinsic_reward={self.intrinsic_reward!r}; allowed values are {list(INTRINSIC_REWARDS)}"
+            )
+        _positive("sparse_reward_radius", self.sparse_reward_radius)
+        _positive("pretrain_goal_std_scale", self.pretrain_goal_std_scale)
+        if not 0.0 <= self.low_relabel_fraction <= 1.0:
+            raise ValueError(f"`low_relabel_fraction` must be in [0, 1], got {self.low_relabel_fraction!r}")
+        if self.low_relabel_fraction > 0 and not (
+            self.replay_buffer_class is None or issubclass(self.replay_buffer_class, variants.GoalRelabelReplayBuffer)
+        ):
+            raise ValueError(
+                f"low_relabel_fraction={self.low_relabel_fraction} needs replay_buffer_class=None or a "
+                f"sb3_hiro.variants.GoalRelabelReplayBuffer, got {self.replay_buffer_class.__name__}"
+            )
+        if not isinstance(self.low_pretrain_steps, (int, np.integer)) or self.low_pretrain_steps < 0:
+            raise ValueError(f"`low_pretrain_steps` must be an integer >= 0, got {self.low_pretrain_steps!r}")
 
     def _resolve_goal_spec(self) -> GoalSpec:
         spec = self.goal_spec
@@ -324,7 +372,16 @@ class HIRO(OffPolicyAlgorithm):
         self._apply_learning_rates(1.0)
 
         if self.replay_buffer_class is None:
-            self.replay_buffer_class = ReplayBuffer
+            self.replay_buffer_class = variants.GoalRelabelReplayBuffer if self.low_relabel_fraction > 0 else ReplayBuffer
+        low_buffer_kwargs = self.replay_buffer_kwargs
+        if issubclass(self.replay_buffer_class, variants.GoalRelabelReplayBuffer):
+            low_buffer_kwargs = {
+                "goal_half_range": self.resolved_goal_spec.half_range,
+                "relabel_fraction": self.low_relabel_fraction,
+                "intrinsic_reward": self.intrinsic_reward,
+                "sparse_reward_radius": self.sparse_reward_radius,
+                **low_buffer_kwargs,
+            }
         if self.replay_buffer is None:
             self.replay_buffer = self.replay_buffer_class(
                 self.buffer_size,
@@ -332,8 +389,10 @@ class HIRO(OffPolicyAlgorithm):
                 self.action_space,
                 device=self.device,
                 n_envs=self.n_envs,
-                **self.replay_buffer_kwargs,
+                **low_buffer_kwargs,
             )
+        self._intrinsic_reward = variants.make_intrinsic_reward(self.intrinsic_reward, self.sparse_reward_radius)
+        self._store_goal_dims = isinstance(self.replay_buffer, variants.GoalRelabelReplayBuffer)
         if getattr(self, "high_replay_buffer", None) is None:
             self.high_replay_buffer = HierarchicalReplayBuffer(
                 self.high_buffer_size,
@@ -431,6 +490,8 @@ class HIRO(OffPolicyAlgorithm):
         explore: bool,
         warmup: bool = False,
         high_actor: th.nn.Module | None = None,
+        pretrain: bool = False,
+        explore_low: bool | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """
         One step of the hierarchy for a batch of envs.
@@ -445,6 +506,8 @@ class HIRO(OffPolicyAlgorithm):
         :param explore: add exploration noise at both levels
         :param warmup: draw uniform random goals and actions (the warm-up)
         :param high_actor: the high-level actor that proposes goals (default: ``high_policy.actor``)
+        :param pretrain: draw the goals from the pre-training Gaussian (``low_pretrain_steps``), not the high level
+        :param explore_low: exploration noise at the low level, if it differs from ``explore``
         :return: the low-level actions scaled to [-1, 1], the relative goals and the low-level inputs
         """
         state_goal = self.low_input.goal_dims(obs)
@@ -452,6 +515,10 @@ class HIRO(OffPolicyAlgorithm):
             if warmup:
                 goals = np.random.uniform(-1.0, 1.0, size=(int(new_goal.sum()), self.resolved_goal_spec.goal_dim))
                 goals = (goals * self.resolved_goal_spec.half_range).astype(np.float32)
+            elif pretrain:
+                goals = variants.pretraining_goals(
+                    int(new_goal.sum()), self.resolved_goal_spec.half_range, self.pretrain_goal_std_scale
+                )
             else:
                 goals = self._high_level_goals(obs[new_goal], explore, high_actor or self.high_policy.actor)
             subgoals[new_goal] = state_goal[new_goal] + goals
@@ -461,7 +528,7 @@ class HIRO(OffPolicyAlgorithm):
         if warmup:
             scaled_action = np.random.uniform(-1.0, 1.0, size=(len(obs), *self.action_space.shape)).astype(np.float32)
         else:
-            scaled_action = self._low_level_actions(low_obs, explore)
+            scaled_action = self._low_level_actions(low_obs, explore if explore_low is None else explore_low)
         steps += 1
         return scaled_action, goal, low_obs
 
@@ -540,6 +607,7 @@ class HIRO(OffPolicyAlgorithm):
             "window_obs": np.zeros((n, self.c, obs_dim), dtype=np.float32),
             "window_actions": np.zeros((n, self.c, *self.action_space.shape), dtype=np.float32),
             "reward_sum": np.zeros(n, dtype=np.float32),
+            "behaviour_log_probs": np.zeros(n, dtype=np.float32),
         }
 
     def collect_rollouts(
@@ -575,13 +643,26 @@ class HIRO(OffPolicyAlgorithm):
             obs = np.asarray(self._last_obs, dtype=np.float32)
             new_goal = rs["new_goal"]
             warmup = self.num_timesteps < learning_starts
+            pretrain = self.num_timesteps < self.low_pretrain_steps
+            frozen = self.freeze_low_level and not pretrain
             scaled_action, goal, low_obs = self._hierarchy_step(
-                obs, rs["subgoals"], rs["steps"], new_goal, explore=True, warmup=warmup, high_actor=self._acting_high_actor
+                obs,
+                rs["subgoals"],
+                rs["steps"],
+                new_goal,
+                explore=True,
+                warmup=warmup,
+                high_actor=self._acting_high_actor,
+                pretrain=pretrain,
+                explore_low=not frozen,
             )
             if new_goal.any():
                 rs["goals"][new_goal] = goal[new_goal]
                 rs["start_obs"][new_goal] = obs[new_goal]
                 rs["reward_sum"][new_goal] = 0.0
+                rs["behaviour_log_probs"][new_goal] = 0.0
+            if self.correction == "importance" and not warmup:  # the warm-up's uniform actions count 0
+                rs["behaviour_log_probs"] += variants.behaviour_log_probs(self.policy.actor, low_obs, scaled_action)
             # index of this step within each env's window
             k = rs["steps"] - 1
             rs["window_obs"][np.arange(env.num_envs), k] = obs
@@ -604,15 +685,19 @@ class HIRO(OffPolicyAlgorithm):
 
             # low level: intrinsic reward and next goal by the goal transition h
             state_goal, next_state_goal = self.low_input.goal_dims(obs), self.low_input.goal_dims(next_obs)
-            r_low = intrinsic_reward(state_goal, goal, next_state_goal)
+            r_low = self._intrinsic_reward(state_goal, goal, next_state_goal)
             next_goal = goal_transition(state_goal, goal, next_state_goal)
-            replay_buffer.add(low_obs, self.low_input(next_obs, next_goal), scaled_action, r_low, dones, infos)
+            # the relabelling ablation also stores the raw goal dims of s and s'
+            goal_dims = (
+                {"state_goal_dims": state_goal, "next_state_goal_dims": next_state_goal} if self._store_goal_dims else {}
+            )
+            replay_buffer.add(low_obs, self.low_input(next_obs, next_goal), scaled_action, r_low, dones, infos, **goal_dims)
             self.logger.record_mean("rollout/intrinsic_reward", float(r_low.mean()))
 
             # high level: finished windows
             rs["reward_sum"] += np.asarray(rewards, dtype=np.float32)
             window_end = dones | (rs["steps"] >= self.c)
-            if window_end.any():
+            if window_end.any() and not pretrain:  # pre-training: the high level does not learn
                 timeouts = np.array([infos[i].get("TimeLimit.truncated", False) for i in range(env.num_envs)])
                 self.high_replay_buffer.add(
                     obs=rs["start_obs"][window_end],
@@ -624,6 +709,7 @@ class HIRO(OffPolicyAlgorithm):
                     window_observations=rs["window_obs"][window_end],
                     window_actions=rs["window_actions"][window_end],
                     window_lengths=rs["steps"][window_end],
+                    behaviour_log_probs=rs["behaviour_log_probs"][window_end] if self.correction == "importance" else None,
                 )
                 final_distance = np.linalg.norm(next_goal[window_end], axis=-1)
                 self.logger.record_mean("rollout/subgoal_final_distance", float(final_distance.mean()))
@@ -694,7 +780,8 @@ class HIRO(OffPolicyAlgorithm):
         self._set_training_mode(True)
         self._apply_learning_rates(self._current_progress_remaining)
 
-        for _ in range(gradient_steps):
+        frozen = self.freeze_low_level and self.num_timesteps > self.low_pretrain_steps
+        for _ in range(0 if frozen else gradient_steps):
             self._n_updates += 1
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
             critic_loss, actor_loss = self._td3_update(
@@ -817,6 +904,8 @@ class HIRO(OffPolicyAlgorithm):
             "_correction_actor",
             "_high_generator",
             "_mode_dependent_policies",
+            "_intrinsic_reward",
+            "_store_goal_dims",
         ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
