@@ -660,9 +660,10 @@ class HIRO(OffPolicyAlgorithm):
                 rs["goals"][new_goal] = goal[new_goal]
                 rs["start_obs"][new_goal] = obs[new_goal]
                 rs["reward_sum"][new_goal] = 0.0
+            if self.correction == "importance":  # the behaviour policy's log-probability of each window
                 rs["behaviour_log_probs"][new_goal] = 0.0
-            if self.correction == "importance" and not warmup:  # the warm-up's uniform actions count 0
-                rs["behaviour_log_probs"] += variants.behaviour_log_probs(self.policy.actor, low_obs, scaled_action)
+                if not warmup:  # the warm-up's uniform actions count 0
+                    rs["behaviour_log_probs"] += variants.behaviour_log_probs(self.policy.actor, low_obs, scaled_action)
             # index of this step within each env's window
             k = rs["steps"] - 1
             rs["window_obs"][np.arange(env.num_envs), k] = obs
