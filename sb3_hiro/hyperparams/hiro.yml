@@ -40,26 +40,29 @@ AntFallHIRO-v0: *ant
 AntGather-v0: *ant
 AntGatherHIRO-v0: *ant
 
-# The point tasks: a CPU-sized starting point (to be tuned by the learning benchmark).
-# Point actions: speed +-1, turn +-0.25; goals: x, y +-5 (the point's mazes have 4 x 4 cells).
+# The point tasks, sized for a CPU (benchmarks/learning.py, docs/RESULTS.md).
+# Point actions: speed +-1 (the release moves 0.2 * speed per step), turn +-0.25; goals: x, y +-5
+# (the point's mazes have 4 x 4 cells). A longer uniform warm-up, a 10x larger actor learning rate
+# and 30 % exploration noise let the low level learn to steer within the first 20k steps
+# (with the Ant's 1e-4 and 10 % noise it had not moved towards its subgoals after 30k steps).
 PointMaze-v0: &point
-  n_timesteps: !!float 2e5
+  n_timesteps: !!float 1.5e5
   policy: MlpPolicy
   goal_space: xy
   c: 10
   learning_rate: !!float 1e-3
-  actor_learning_rate: !!float 1e-4
+  actor_learning_rate: !!float 1e-3
   buffer_size: 200000
   high_buffer_size: 200000
-  learning_starts: 1000
+  learning_starts: 5000
   batch_size: 100
   tau: 0.005
   gamma: 0.99
-  exploration_noise: [0.1, 0.025]     # 10 % of the action half-range, per dim
-  high_exploration_noise: 0.5         # 10 % of the goal half-range, as the paper's 1.0 of 10
+  exploration_noise: [0.3, 0.075]     # 30 % of the action half-range, per dim
+  high_exploration_noise: 1.0         # 20 % of the goal half-range
   reward_scale: 0.1
   correction: sampling
-  policy_kwargs: "dict(net_arch=[256, 256])"
+  policy_kwargs: "dict(net_arch=[64, 64])"
 
 PointMazeHIRO-v0: *point
 PointPush-v0: *point
