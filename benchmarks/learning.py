@@ -167,30 +167,37 @@ def aggregate(out: str) -> list[dict[str, Any]]:
 
 
 def plot(curves: list[dict[str, Any]], out: str, title: str) -> None:
+    """Success rate, final distance to the target and the low level's final distance to its subgoals."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
+    panels = [
+        ("success_rate", "success rate (final step, eval target)"),
+        ("final_distance", "final distance to the eval target"),
+        ("subgoal_final_distance", "low level: distance to its subgoal\nat the end of each window (training)"),
+    ]
+    fig, axes = plt.subplots(1, len(panels), figsize=(14, 3.8))
     for algo in dict.fromkeys(c["algo"] for c in curves):
         rows = [c for c in curves if c["algo"] == algo]
         steps = np.array([r["step"] for r in rows])
-        for ax, key in zip(axes, ("success_rate", "final_distance"), strict=True):
-            mean = np.array([r[f"{key}_mean"] for r in rows])
-            se = np.array([r[f"{key}_se"] for r in rows])
+        for ax, (key, _) in zip(axes, panels, strict=True):
+            mean = np.array([r[f"{key}_mean"] for r in rows], dtype=float)
+            if not np.isfinite(mean).any():
+                continue  # flat TD3 has no subgoals
+            se = np.array([r[f"{key}_se"] for r in rows], dtype=float)
             ax.plot(steps, mean, label=f"{algo} ({rows[-1]['n_seeds']} seeds)")
             ax.fill_between(steps, mean - se, mean + se, alpha=0.25)
-    axes[0].set_ylabel("success rate (final step, eval target)")
-    axes[1].set_ylabel("final distance to the eval target")
-    for ax in axes:
+    for ax, (_, label) in zip(axes, panels, strict=True):
         ax.set_xlabel("env steps")
+        ax.set_ylabel(label, fontsize=9)
         ax.grid(alpha=0.3)
     axes[0].set_ylim(-0.02, 1.02)
     axes[0].legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(Path(out) / "curves.png", dpi=90)
+    fig.savefig(Path(out) / "curves.png", dpi=80)
 
 
 def main() -> None:
