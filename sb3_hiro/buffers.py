@@ -63,12 +63,17 @@ class HierarchicalReplayBuffer(ReplayBuffer):
         (the appendix's importance-based relabelling; needs ``behaviour_log_probs`` in :meth:`add`)
     :param n_correction_samples: number of Gaussian candidates (the release: 8, so 10 in all)
     :param correction_std_scale: their standard deviation in units of the goal half-range (the release: 0.5)
+    :param goal_half_range: the goals' half-range, if it is not the goal spec's (a learned goal
+        representation: 1 on each of its dims, with ``low_input`` replaced by a
+        :class:`sb3_hiro.representation.LearnedGoalInput`)
     """
 
     window_observations: np.ndarray
     window_actions: np.ndarray
     window_lengths: np.ndarray
     window_behaviour_log_probs: np.ndarray
+    #: the goals' half-range if it is not ``goal_spec.half_range`` (class default: buffers pickled before it existed)
+    goal_half_range: np.ndarray | None = None
 
     def __init__(
         self,
@@ -85,6 +90,7 @@ class HierarchicalReplayBuffer(ReplayBuffer):
         correction: str | None = "sampling",
         n_correction_samples: int = 8,
         correction_std_scale: float = 0.5,
+        goal_half_range: np.ndarray | None = None,
     ):
         if optimize_memory_usage:
             raise ValueError("HierarchicalReplayBuffer does not support optimize_memory_usage=True")
@@ -104,6 +110,7 @@ class HierarchicalReplayBuffer(ReplayBuffer):
         self.correction = correction
         self.n_correction_samples = n_correction_samples
         self.correction_std_scale = correction_std_scale
+        self.goal_half_range = None if goal_half_range is None else np.asarray(goal_half_range, dtype=np.float32)
         obs_dim = int(np.prod(self.obs_shape))
         self.low_input = LowLevelInput(goal_spec, obs_dim)
         self.window_observations = np.zeros((self.buffer_size, c, obs_dim), dtype=np.float32)
@@ -222,9 +229,10 @@ class HierarchicalReplayBuffer(ReplayBuffer):
         :return: the samples and the correction's statistics (empty without correction)
         """
         goals, stats = windows.goals, {}
+        half_range = self.to_torch(self.goal_spec.half_range if self.goal_half_range is None else self.goal_half_range)
         if self.correction == "fun":
             achieved_change = windows.final_goal_dims - windows.state_goal_dims[:, 0]
-            corrected = fun_transition_goals(achieved_change, self.to_torch(self.goal_spec.half_range), generator=generator)
+            corrected = fun_transition_goals(achieved_change, half_range, generator=generator)
             stats = {"mean_shift": (corrected - goals).norm(dim=-1).mean().item()}
             goals = corrected
         elif self.correction is not None:
@@ -239,7 +247,7 @@ class HierarchicalReplayBuffer(ReplayBuffer):
                 lengths=windows.window_lengths,
                 original_goals=goals,
                 final_goal_dims=windows.final_goal_dims,
-                half_range=self.to_torch(self.goal_spec.half_range),
+                half_range=half_range,
                 n_samples=self.n_correction_samples,
                 std_scale=self.correction_std_scale,
                 generator=generator,
@@ -251,7 +259,6 @@ class HierarchicalReplayBuffer(ReplayBuffer):
                 "mean_shift": (corrected - goals).norm(dim=-1).mean().item(),
             }
             goals = corrected
-        half_range = self.to_torch(self.goal_spec.half_range)
         samples = ReplayBufferSamples(
             windows.observations, goals / half_range, windows.next_observations, windows.dones, windows.rewards
         )

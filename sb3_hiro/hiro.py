@@ -31,6 +31,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.td3.policies import TD3Policy
 from torch.nn import functional as F
 
+from sb3_hiro import representation as goal_representations
 from sb3_hiro import variants
 from sb3_hiro.buffers import HierarchicalReplayBuffer
 from sb3_hiro.correction import CORRECTIONS
@@ -122,6 +123,16 @@ class HIRO(OffPolicyAlgorithm):
     :param pretrain_goal_std_scale: the std of the pre-training goals, in units of the goal half-range
     :param freeze_low_level: after ``low_pretrain_steps``, no more low-level updates, and the low level
         acts without exploration noise (the paper's pre-training variant)
+    :param goal_representation: the space the goals and the low level's reward live in: ``"raw"`` (the
+        paper: the goal dims ``s[goal_indices]``, ranges of the goal spec) or ``"learned"`` (the FuN
+        ablation: ``phi(s)``, a two-hidden-layer MLP with a tanh output, goal half-range 1 on each of its
+        dims, trained by the low level's critic loss with the reward and next goal recomputed through
+        ``phi``; see :mod:`sb3_hiro.representation`). ``"learned"`` also stores ``phi``'s inputs in the
+        low-level buffer (:class:`sb3_hiro.representation.RepresentationReplayBuffer`).
+    :param representation_dim: the size of ``phi(s)``, i.e. of the goals (``None``: as many as the goal
+        spec's goal dims); ``"learned"`` only
+    :param representation_kwargs: ``phi``'s ``net_arch`` (default [300, 300]), ``activation_fn`` (ReLU),
+        ``learning_rate`` (1e-4, constant) and ``optimizer_kwargs`` (fused Adam); ``"learned"`` only
     :param critic_loss: ``"huber"`` (the release, delta 1) or ``"mse"`` (SB3's TD3)
     :param overlap_high_level: run the high level's correction and updates on a background thread,
         overlapped with the next env steps and low-level updates (a second CPU core, or the GPU's
@@ -189,6 +200,9 @@ class HIRO(OffPolicyAlgorithm):
         low_pretrain_steps: int = 0,
         pretrain_goal_std_scale: float = variants.PRETRAIN_GOAL_STD_SCALE,
         freeze_low_level: bool = False,
+        goal_representation: str = "raw",
+        representation_dim: int | None = None,
+        representation_kwargs: dict[str, Any] | None = None,
         critic_loss: str = "huber",
         overlap_high_level: bool = True,
         action_noise: ActionNoise | None = None,
@@ -253,6 +267,9 @@ class HIRO(OffPolicyAlgorithm):
         self.low_pretrain_steps = low_pretrain_steps
         self.pretrain_goal_std_scale = pretrain_goal_std_scale
         self.freeze_low_level = freeze_low_level
+        self.goal_representation = goal_representation
+        self.representation_dim = representation_dim
+        self.representation_kwargs = representation_kwargs
         self.critic_loss = critic_loss
         self.overlap_high_level = overlap_high_level
         self.high_policy_kwargs = high_policy_kwargs
@@ -304,6 +321,19 @@ class HIRO(OffPolicyAlgorithm):
                 f"low_relabel_fraction={self.low_relabel_fraction} needs replay_buffer_class=None or a "
                 f"sb3_hiro.variants.GoalRelabelReplayBuffer, got {self.replay_buffer_class.__name__}"
             )
+        if self.goal_representation not in goal_representations.GOAL_REPRESENTATIONS:
+            raise ValueError(
+                f"Unknown goal_representation={self.goal_representation!r}; "
+                f"allowed values are {list(goal_representations.GOAL_REPRESENTATIONS)}"
+            )
+        if self.goal_representation == "learned" and not (
+            self.replay_buffer_class is None
+            or issubclass(self.replay_buffer_class, goal_representations.RepresentationReplayBuffer)
+        ):
+            raise ValueError(
+                f"goal_representation='learned' needs replay_buffer_class=None or a "
+                f"sb3_hiro.representation.RepresentationReplayBuffer, got {self.replay_buffer_class.__name__}"
+            )
         if not isinstance(self.low_pretrain_steps, (int, np.integer)) or self.low_pretrain_steps < 0:
             raise ValueError(f"`low_pretrain_steps` must be an integer >= 0, got {self.low_pretrain_steps!r}")
 
@@ -340,9 +370,20 @@ class HIRO(OffPolicyAlgorithm):
         if getattr(self, "resolved_goal_spec", None) is None:  # a loaded model already has it
             self.resolved_goal_spec = self._resolve_goal_spec()
         obs_dim = int(self.observation_space.shape[0])
-        self.low_input = LowLevelInput(self.resolved_goal_spec, obs_dim)
+        self.representation: goal_representations.GoalRepresentation | None = None
+        if self.goal_representation == "learned":  # the goal dims of s are phi(s), in [-1, 1]^d
+            self.representation = goal_representations.make_goal_representation(
+                self.resolved_goal_spec, obs_dim, self.representation_dim, self.representation_kwargs
+            ).to(self.device)
+            self.low_input = goal_representations.LearnedGoalInput(self.resolved_goal_spec, obs_dim, self.representation)
+            self._goal_half_range = np.ones(self.representation.dim, dtype=np.float32)
+            self.goal_action_space = spaces.Box(-self._goal_half_range, self._goal_half_range, dtype=np.float32)
+        else:
+            self.low_input = LowLevelInput(self.resolved_goal_spec, obs_dim)
+            self._goal_half_range = self.resolved_goal_spec.half_range
+            self.goal_action_space = self.resolved_goal_spec.goal_space()
+        self._goal_dim = len(self._goal_half_range)
         self.low_observation_space = spaces.Box(-np.inf, np.inf, (self.low_input.dim,), dtype=np.float32)
-        self.goal_action_space = self.resolved_goal_spec.goal_space()
 
         policy_kwargs = {"net_arch": [300, 300], "optimizer_kwargs": {"fused": True}, **self.policy_kwargs}
         high_policy_kwargs = (
@@ -369,14 +410,22 @@ class HIRO(OffPolicyAlgorithm):
             (self.high_policy.critic.optimizer, FloatSchedule(high_lr)),
             (self.high_policy.actor.optimizer, FloatSchedule(high_actor_lr)),
         ]
+        if self.representation is not None:
+            assert self.representation.optimizer is not None
+            phi_lr = self.representation.optimizer.param_groups[0]["lr"]
+            self._lr_schedules.append((self.representation.optimizer, FloatSchedule(phi_lr)))
         self._apply_learning_rates(1.0)
 
+        if self.replay_buffer_class is None and self.representation is not None:
+            self.replay_buffer_class = goal_representations.RepresentationReplayBuffer
         if self.replay_buffer_class is None:
             self.replay_buffer_class = variants.GoalRelabelReplayBuffer if self.low_relabel_fraction > 0 else ReplayBuffer
         low_buffer_kwargs = self.replay_buffer_kwargs
+        if self.representation is not None:
+            low_buffer_kwargs = {"input_dim": self.representation.input_dim, **low_buffer_kwargs}
         if issubclass(self.replay_buffer_class, variants.GoalRelabelReplayBuffer):
             low_buffer_kwargs = {
-                "goal_half_range": self.resolved_goal_spec.half_range,
+                "goal_half_range": self._goal_half_range,
                 "relabel_fraction": self.low_relabel_fraction,
                 "intrinsic_reward": self.intrinsic_reward,
                 "sparse_reward_radius": self.sparse_reward_radius,
@@ -406,8 +455,15 @@ class HIRO(OffPolicyAlgorithm):
                 correction=self.correction,
                 n_correction_samples=self.n_correction_samples,
                 correction_std_scale=self.correction_std_scale,
+                goal_half_range=None if self.representation is None else self._goal_half_range,
             )
         self.high_replay_buffer.set_low_level_actor(self.policy.actor)
+        if self.representation is not None:
+            # the correction applies phi to the sampled windows: a copy synced at each high-level job's launch
+            self._frozen_representation = self._frozen_copy(self.representation)
+            self.high_replay_buffer.low_input = goal_representations.LearnedGoalInput(
+                self.resolved_goal_spec, obs_dim, self._frozen_representation
+            )
         mode_dependent = (th.nn.modules.dropout._DropoutNd, th.nn.modules.batchnorm._NormBase)
         self._mode_dependent_policies = [
             policy
@@ -429,13 +485,11 @@ class HIRO(OffPolicyAlgorithm):
 
         # noise scales in [-1, 1] units of each level's action
         low_half = th.as_tensor((self.action_space.high - self.action_space.low) / 2, dtype=th.float32, device=self.device)
-        high_half = th.as_tensor(self.resolved_goal_spec.half_range, device=self.device)
+        high_half = th.as_tensor(self._goal_half_range, device=self.device)
         self._noise_scale = {"low": 1.0 / low_half, "high": 1.0 / high_half}
         self._exploration_std = {
             "low": (np.asarray(self.exploration_noise, dtype=np.float32) / low_half.cpu().numpy()).astype(np.float32),
-            "high": (np.asarray(self.high_exploration_noise, dtype=np.float32) / self.resolved_goal_spec.half_range).astype(
-                np.float32
-            ),
+            "high": (np.asarray(self.high_exploration_noise, dtype=np.float32) / self._goal_half_range).astype(np.float32),
         }
         self._rollout_state: dict[str, np.ndarray] | None = None
 
@@ -471,7 +525,7 @@ class HIRO(OffPolicyAlgorithm):
             scaled = high_actor(th.as_tensor(obs, device=self.device)).cpu().numpy()
         if explore:
             scaled = np.clip(scaled + np.random.normal(size=scaled.shape) * self._exploration_std["high"], -1.0, 1.0)
-        return (scaled * self.resolved_goal_spec.half_range).astype(np.float32)
+        return (scaled * self._goal_half_range).astype(np.float32)
 
     def _low_level_actions(self, low_obs: np.ndarray, explore: bool) -> np.ndarray:
         """Low-level actions scaled to [-1, 1] for ``[state, goal]`` rows, with exploration noise if asked."""
@@ -513,12 +567,10 @@ class HIRO(OffPolicyAlgorithm):
         state_goal = self.low_input.goal_dims(obs)
         if new_goal.any():
             if warmup:
-                goals = np.random.uniform(-1.0, 1.0, size=(int(new_goal.sum()), self.resolved_goal_spec.goal_dim))
-                goals = (goals * self.resolved_goal_spec.half_range).astype(np.float32)
+                goals = np.random.uniform(-1.0, 1.0, size=(int(new_goal.sum()), self._goal_dim))
+                goals = (goals * self._goal_half_range).astype(np.float32)
             elif pretrain:
-                goals = variants.pretraining_goals(
-                    int(new_goal.sum()), self.resolved_goal_spec.half_range, self.pretrain_goal_std_scale
-                )
+                goals = variants.pretraining_goals(int(new_goal.sum()), self._goal_half_range, self.pretrain_goal_std_scale)
             else:
                 goals = self._high_level_goals(obs[new_goal], explore, high_actor or self.high_policy.actor)
             subgoals[new_goal] = state_goal[new_goal] + goals
@@ -558,13 +610,13 @@ class HIRO(OffPolicyAlgorithm):
         obs = obs.reshape((-1, *self.observation_space.shape))
         n = len(obs)
         if state is None:
-            subgoals = np.zeros((n, self.resolved_goal_spec.goal_dim), dtype=np.float32)
+            subgoals = np.zeros((n, self._goal_dim), dtype=np.float32)
             steps = np.zeros(n, dtype=np.int64)
         else:
             subgoals, steps = np.array(state[0], dtype=np.float32), np.array(state[1], dtype=np.int64)
-            if subgoals.shape != (n, self.resolved_goal_spec.goal_dim) or steps.shape != (n,):
+            if subgoals.shape != (n, self._goal_dim) or steps.shape != (n,):
                 raise ValueError(
-                    f"HIRO's predict state must be (subgoals of shape {(n, self.resolved_goal_spec.goal_dim)}, "
+                    f"HIRO's predict state must be (subgoals of shape {(n, self._goal_dim)}, "
                     f"steps of shape {(n,)}), got shapes {subgoals.shape} and {steps.shape}"
                 )
         self._join_high_updates()  # e.g. an EvalCallback during learn: act with the latest high level
@@ -599,10 +651,10 @@ class HIRO(OffPolicyAlgorithm):
     def _reset_rollout_state(self) -> None:
         n, obs_dim = self.n_envs, int(self.observation_space.shape[0])  # type: ignore[index]
         self._rollout_state = {
-            "subgoals": np.zeros((n, self.resolved_goal_spec.goal_dim), dtype=np.float32),
+            "subgoals": np.zeros((n, self._goal_dim), dtype=np.float32),
             "steps": np.zeros(n, dtype=np.int64),
             "new_goal": np.ones(n, dtype=bool),
-            "goals": np.zeros((n, self.resolved_goal_spec.goal_dim), dtype=np.float32),
+            "goals": np.zeros((n, self._goal_dim), dtype=np.float32),
             "start_obs": np.zeros((n, obs_dim), dtype=np.float32),
             "window_obs": np.zeros((n, self.c, obs_dim), dtype=np.float32),
             "window_actions": np.zeros((n, self.c, *self.action_space.shape), dtype=np.float32),
@@ -688,10 +740,15 @@ class HIRO(OffPolicyAlgorithm):
             state_goal, next_state_goal = self.low_input.goal_dims(obs), self.low_input.goal_dims(next_obs)
             r_low = self._intrinsic_reward(state_goal, goal, next_state_goal)
             next_goal = goal_transition(state_goal, goal, next_state_goal)
-            # the relabelling ablation also stores the raw goal dims of s and s'
+            # the relabelling ablation also stores the raw goal dims of s and s'; a learned representation, phi's inputs
             goal_dims = (
                 {"state_goal_dims": state_goal, "next_state_goal_dims": next_state_goal} if self._store_goal_dims else {}
             )
+            if self.representation is not None:
+                goal_dims = {
+                    "state_goal_dims": self.low_input.representation_input(obs),  # type: ignore[attr-defined]
+                    "next_state_goal_dims": self.low_input.representation_input(next_obs),  # type: ignore[attr-defined]
+                }
             replay_buffer.add(low_obs, self.low_input(next_obs, next_goal), scaled_action, r_low, dones, infos, **goal_dims)
             self.logger.record_mean("rollout/intrinsic_reward", float(r_low.mean()))
 
@@ -785,6 +842,8 @@ class HIRO(OffPolicyAlgorithm):
         for _ in range(0 if frozen else gradient_steps):
             self._n_updates += 1
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+            if self.representation is not None:
+                data = self._train_representation(data)
             critic_loss, actor_loss = self._td3_update(
                 self.policy, data, self.gamma, self._noise_scale["low"], self._n_updates % self.policy_delay == 0
             )
@@ -808,12 +867,38 @@ class HIRO(OffPolicyAlgorithm):
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/high/n_updates", self._n_high_updates, exclude="tensorboard")
 
+    def _train_representation(self, samples: Any) -> ReplayBufferSamples:
+        """
+        One step of the learned goal representation's training rule (:func:`sb3_hiro.representation.representation_update`)
+        on a low-level batch; returns the batch with its next goals and rewards recomputed through ``phi``.
+        """
+        assert self.representation is not None
+        with th.no_grad():
+            noise = th.randn(samples.actions.shape, device=samples.actions.device) * (
+                self.target_policy_noise * self._noise_scale["low"]
+            )
+            clip = self.target_noise_clip * self._noise_scale["low"]
+            noise = th.maximum(th.minimum(noise, clip), -clip)
+        data, loss = goal_representations.representation_update(
+            self.representation,
+            self.policy,
+            samples,
+            self._intrinsic_reward,
+            self.gamma,
+            noise,
+            F.smooth_l1_loss if self.critic_loss == "huber" else F.mse_loss,
+        )
+        self.logger.record_mean("train/representation_loss", loss)
+        return data
+
     def _start_high_updates(self, n_updates: int, batch_size: int, gamma: float) -> None:
         """
         Sample ``n_updates`` high-level batches now and run their correction and TD3 updates, on the
         background thread if ``overlap_high_level`` (the previous job is finished first).
         """
         self._join_high_updates()
+        if self.representation is not None:  # the windows' goal dims: phi as it is now
+            self._copy_parameters(self.representation, self._frozen_representation)
         windows = [self.high_replay_buffer.sample_windows(batch_size, env=self._vec_normalize_env) for _ in range(n_updates)]
         first_update = self._n_high_updates
         self._n_high_updates += n_updates
@@ -907,6 +992,9 @@ class HIRO(OffPolicyAlgorithm):
             "_mode_dependent_policies",
             "_intrinsic_reward",
             "_store_goal_dims",
+            "_frozen_representation",
+            "_goal_half_range",
+            "_goal_dim",
         ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
@@ -918,6 +1006,8 @@ class HIRO(OffPolicyAlgorithm):
             "high_policy.actor.optimizer",
             "high_policy.critic.optimizer",
         ]
+        if self.goal_representation == "learned":
+            state_dicts += ["representation", "representation.optimizer"]
         return state_dicts, []
 
     def save_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
@@ -956,4 +1046,6 @@ class HIRO(OffPolicyAlgorithm):
         low.device = high.device = self.device
         high.set_low_level_actor(self.policy.actor)
         high.correction = self.correction
+        if self.representation is not None:
+            high.low_input.representation = self._frozen_representation
         self.replay_buffer, self.high_replay_buffer = low, high
