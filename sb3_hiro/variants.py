@@ -10,6 +10,8 @@ All are off by default; the defaults are the authors' release.
   :func:`pretraining_goals`, ``HIRO(low_pretrain_steps=..., freeze_low_level=True)``
 - the behaviour policy's log-probability of the low-level actions, for the appendix's
   importance-based relabelling: :func:`behaviour_log_probs`, ``HIRO(correction="importance")``
+- FuN's learned goal representation ("FuN representation"), goals and low-level reward in ``phi(s)``:
+  :mod:`sb3_hiro.representation`, ``HIRO(goal_representation="learned")``
 
 The FuN correction and FuN's cosine reward are pure functions next to the paper's own:
 :func:`sb3_hiro.correction.fun_transition_goals`, :func:`sb3_hiro.goals.cosine_intrinsic_reward`.
