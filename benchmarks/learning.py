@@ -34,7 +34,17 @@ import numpy as np
 ALGOS: dict[str, dict[str, Any]] = {
     "hiro": {},
     "hiro_no_correction": {"correction": None},
+    # the paper's variants and ablations (Table 1, "Ablative Analysis", appendix)
+    "hiro_fun_correction": {"correction": "fun"},
+    "hiro_importance_correction": {"correction": "importance"},
+    "hiro_low_relabel": {"low_relabel_fraction": 0.5},
+    "hiro_pretrained_frozen_low": {"low_pretrain_steps": 50_000, "freeze_low_level": True, "correction": None},
+    "hiro_cosine_reward": {"intrinsic_reward": "cosine"},
+    "hiro_sparse_reward": {"intrinsic_reward": "sparse", "sparse_reward_radius": 1.0},
+    "hiro_learned_representation": {"goal_representation": "learned"},
+    "fun_all": {"correction": "fun", "intrinsic_reward": "cosine", "goal_representation": "learned"},
     "hiro_xy": {"goal_space": "xy"},
+    "hiro_full": {"goal_space": "full"},
     "hiro_mse": {"critic_loss": "mse"},
     "td3": {},
 }
