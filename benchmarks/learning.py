@@ -126,7 +126,17 @@ def run(algo: str, env_id: str, seed: int, steps: int, eval_freq: int, eval_epis
 
     path = Path(out) / "runs" / f"{algo}_seed{seed}.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
-    fields = ["algo", "seed", "step", "success_rate", "final_distance", "episode_return", "subgoal_final_distance", "wall_s"]
+    fields = [
+        "algo",
+        "seed",
+        "step",
+        "success_rate",
+        "final_distance",
+        "episode_return",
+        "subgoal_final_distance",
+        "subgoal_distance_ratio",
+        "wall_s",
+    ]
     start = time.time()
 
     class Evaluate(BaseCallback):
@@ -138,9 +148,10 @@ def run(algo: str, env_id: str, seed: int, steps: int, eval_freq: int, eval_epis
         def write(self, step: int) -> None:
             row = {"algo": algo, "seed": seed, "step": step, **evaluate(model, env_id, eval_episodes, seed)}
             # the low level's distance to its subgoal at the windows' ends, averaged since the last evaluation
-            key = "rollout/subgoal_final_distance"
-            row["subgoal_final_distance"] = self.logger.name_to_value.pop(key, float("nan"))
-            self.logger.name_to_count.pop(key, None)
+            for name in ("subgoal_final_distance", "subgoal_distance_ratio"):
+                key = f"rollout/{name}"
+                row[name] = self.logger.name_to_value.pop(key, float("nan"))
+                self.logger.name_to_count.pop(key, None)
             row["wall_s"] = round(time.time() - start, 1)
             with open(path, "a", newline="") as f:
                 csv.DictWriter(f, fieldnames=fields).writerow(row)
@@ -164,8 +175,8 @@ def aggregate(out: str) -> list[dict[str, Any]]:
     curves = []
     for (algo, step), group in sorted(rows.items()):
         entry: dict[str, Any] = {"algo": algo, "step": step, "n_seeds": len(group)}
-        for key in ("success_rate", "final_distance", "subgoal_final_distance"):
-            values = np.array([float(r[key]) for r in group])
+        for key in ("success_rate", "final_distance", "subgoal_final_distance", "subgoal_distance_ratio"):
+            values = np.array([float(r.get(key) or "nan") for r in group])
             entry[f"{key}_mean"] = float(np.nanmean(values)) if np.isfinite(values).any() else float("nan")
             entry[f"{key}_se"] = float(np.nanstd(values) / np.sqrt(max(1, np.isfinite(values).sum())))
         curves.append(entry)
@@ -187,8 +198,9 @@ def plot(curves: list[dict[str, Any]], out: str, title: str) -> None:
         ("success_rate", "success rate (final step, eval target)"),
         ("final_distance", "final distance to the eval target"),
         ("subgoal_final_distance", "low level: distance to its subgoal\nat the end of each window (training)"),
+        ("subgoal_distance_ratio", "low level: that distance / the distance\nat the window's start (training)"),
     ]
-    fig, axes = plt.subplots(1, len(panels), figsize=(14, 3.8))
+    fig, axes = plt.subplots(1, len(panels), figsize=(18, 3.8))
     for algo in dict.fromkeys(c["algo"] for c in curves):
         rows = [c for c in curves if c["algo"] == algo]
         steps = np.array([r["step"] for r in rows])

@@ -769,8 +769,14 @@ class HIRO(OffPolicyAlgorithm):
                     window_lengths=rs["steps"][window_end],
                     behaviour_log_probs=rs["behaviour_log_probs"][window_end] if self.correction == "importance" else None,
                 )
+                # how close the low level got to its subgoal: the distance left, and as a share of the
+                # distance at the window's start (the second does not grow with the goals' size)
                 final_distance = np.linalg.norm(next_goal[window_end], axis=-1)
+                start_distance = np.linalg.norm(rs["goals"][window_end], axis=-1)
                 self.logger.record_mean("rollout/subgoal_final_distance", float(final_distance.mean()))
+                self.logger.record_mean(
+                    "rollout/subgoal_distance_ratio", float((final_distance / np.maximum(start_distance, 1e-8)).mean())
+                )
             rs["new_goal"] = window_end
 
             self._last_obs = new_obs
