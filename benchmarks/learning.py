@@ -200,7 +200,9 @@ def plot(curves: list[dict[str, Any]], out: str, title: str) -> None:
         ("subgoal_final_distance", "low level: distance to its subgoal\nat the end of each window (training)"),
         ("subgoal_distance_ratio", "low level: that distance / the distance\nat the window's start (training)"),
     ]
-    fig, axes = plt.subplots(1, len(panels), figsize=(18, 3.8))
+    # runs recorded before a metric existed leave its column empty: draw only panels with data
+    panels = [(key, label) for key, label in panels if any(np.isfinite(float(c[f"{key}_mean"])) for c in curves)]
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 3.8))
     for algo in dict.fromkeys(c["algo"] for c in curves):
         rows = [c for c in curves if c["algo"] == algo]
         steps = np.array([r["step"] for r in rows])
