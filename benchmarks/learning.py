@@ -203,7 +203,8 @@ def plot(curves: list[dict[str, Any]], out: str, title: str) -> None:
     # runs recorded before a metric existed leave its column empty: draw only panels with data
     panels = [(key, label) for key, label in panels if any(np.isfinite(float(c[f"{key}_mean"])) for c in curves)]
     fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 3.8))
-    for algo in dict.fromkeys(c["algo"] for c in curves):
+    for index, algo in enumerate(dict.fromkeys(c["algo"] for c in curves)):
+        colour = f"C{index}"  # the same colour in every panel, also where an algorithm has no line
         rows = [c for c in curves if c["algo"] == algo]
         steps = np.array([r["step"] for r in rows])
         for ax, (key, _) in zip(axes, panels, strict=True):
@@ -211,8 +212,8 @@ def plot(curves: list[dict[str, Any]], out: str, title: str) -> None:
             if not np.isfinite(mean).any():
                 continue  # flat TD3 has no subgoals
             se = np.array([r[f"{key}_se"] for r in rows], dtype=float)
-            ax.plot(steps, mean, label=f"{algo} ({rows[-1]['n_seeds']} seeds)")
-            ax.fill_between(steps, mean - se, mean + se, alpha=0.25)
+            ax.plot(steps, mean, color=colour, label=f"{algo} ({rows[-1]['n_seeds']} seeds)")
+            ax.fill_between(steps, mean - se, mean + se, color=colour, alpha=0.25)
     for ax, (_, label) in zip(axes, panels, strict=True):
         ax.set_xlabel("env steps")
         ax.set_ylabel(label, fontsize=9)
