@@ -21,11 +21,24 @@ def make_model(n_envs: int = 1, seed: int = 0, **kwargs) -> HIRO:
 @pytest.mark.parametrize("n_envs", [1, 2])
 def test_learn_runs_and_logs_both_levels(n_envs):
     model = make_model(n_envs)
-    model.learn(300)
+    model.learn(300, log_interval=10_000)  # no dump: the recorded means stay in the logger
     assert model.num_timesteps >= 300
     assert model.replay_buffer.size() > 0 and model.high_replay_buffer.size() > 0
     assert model._n_high_updates > 0
     assert model._n_updates > 0
+    logged = set(model.logger.name_to_value)
+    for key in (
+        "train/low/critic_loss",
+        "train/low/actor_loss",
+        "train/high/critic_loss",
+        "train/high/actor_loss",
+        "correction/original_goal_rate",
+        "correction/mean_shift",
+        "rollout/intrinsic_reward",
+        "rollout/subgoal_final_distance",
+        "rollout/subgoal_distance_ratio",
+    ):
+        assert key in logged, key
 
 
 def test_a_second_learn_call_restarts_the_high_level_schedule():
