@@ -41,8 +41,6 @@ from sb3_hiro.policies import MlpPolicy
 SelfHIRO = TypeVar("SelfHIRO", bound="HIRO")
 
 CRITIC_LOSSES = ("huber", "mse")
-#: ``predict``'s state: (absolute subgoal positions on the goal dims, steps since the last goal)
-HIROState = tuple[np.ndarray, np.ndarray]
 
 
 def _positive(name: str, value: float, integer: bool = False) -> None:
