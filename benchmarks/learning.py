@@ -91,8 +91,41 @@ def evaluate(model: Any, env_id: str, n_episodes: int, seed: int) -> dict[str, f
     }
 
 
-def run(algo: str, env_id: str, seed: int, steps: int, eval_freq: int, eval_episodes: int, out: str) -> str:
-    """One seed of one algorithm; returns the path of its CSV."""
+def parse_overrides(pairs: list[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` pairs (``--set``) as HIRO keyword arguments; values are Python literals."""
+    import ast
+
+    overrides = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key.isidentifier():
+            raise ValueError(f"--set expects KEY=VALUE with KEY a HIRO argument, got {pair!r}")
+        try:
+            overrides[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            overrides[key] = value  # a bare string such as fun
+    return overrides
+
+
+def run(
+    algo: str,
+    env_id: str,
+    seed: int,
+    steps: int,
+    eval_freq: int,
+    eval_episodes: int,
+    out: str,
+    overrides: dict[str, Any] | None = None,
+    tag: str = "",
+) -> str:
+    """
+    One seed of one algorithm; returns the path of its CSV.
+
+    :param overrides: HIRO keyword arguments applied over the task's entry and the row's own
+    :param tag: appended to the algorithm's name in the files and the legend (``<algo><tag>``)
+    """
+    if algo == "td3" and overrides:
+        raise ValueError("--set applies to HIRO's rows only; run td3 in a command of its own")
     import torch as th
 
     th.set_num_threads(1)
@@ -122,9 +155,10 @@ def run(algo: str, env_id: str, seed: int, steps: int, eval_freq: int, eval_epis
             seed=seed,
         )
     else:
-        model = HIRO("MlpPolicy", env, seed=seed, **{**params, **ALGOS[algo]})
+        model = HIRO("MlpPolicy", env, seed=seed, **{**params, **ALGOS[algo], **(overrides or {})})
+    name = f"{algo}{tag}"
 
-    path = Path(out) / "runs" / f"{algo}_seed{seed}.csv"
+    path = Path(out) / "runs" / f"{name}_seed{seed}.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
     fields = [
         "algo",
@@ -146,22 +180,22 @@ def run(algo: str, env_id: str, seed: int, steps: int, eval_freq: int, eval_epis
             return True
 
         def write(self, step: int) -> None:
-            row = {"algo": algo, "seed": seed, "step": step, **evaluate(model, env_id, eval_episodes, seed)}
+            row = {"algo": name, "seed": seed, "step": step, **evaluate(model, env_id, eval_episodes, seed)}
             # the low level's distance to its subgoal at the windows' ends, averaged since the last evaluation
-            for name in ("subgoal_final_distance", "subgoal_distance_ratio"):
-                key = f"rollout/{name}"
-                row[name] = self.logger.name_to_value.pop(key, float("nan"))
+            for metric in ("subgoal_final_distance", "subgoal_distance_ratio"):
+                key = f"rollout/{metric}"
+                row[metric] = self.logger.name_to_value.pop(key, float("nan"))
                 self.logger.name_to_count.pop(key, None)
             row["wall_s"] = round(time.time() - start, 1)
             with open(path, "a", newline="") as f:
                 csv.DictWriter(f, fieldnames=fields).writerow(row)
-            print(f"{algo} seed {seed} step {step}: {row}", flush=True)
+            print(f"{name} seed {seed} step {step}: {row}", flush=True)
 
     with open(path, "w", newline="") as f:
         csv.DictWriter(f, fieldnames=fields).writeheader()
     callback = Evaluate()
     model.learn(steps, callback=callback, log_interval=None)
-    model.save(Path(out) / "models" / f"{algo}_seed{seed}")
+    model.save(Path(out) / "models" / f"{name}_seed{seed}")
     return str(path)
 
 
@@ -235,14 +269,27 @@ def main() -> None:
     parser.add_argument("--eval-episodes", type=int, default=10, help="the paper: 50; fewer on a CPU budget")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--out", default="results/learning")
+    parser.add_argument(
+        "--set",
+        nargs="+",
+        default=[],
+        metavar="KEY=VALUE",
+        help="HIRO keyword arguments over the task's entry, e.g. high_actor_learning_rate=1e-4 (needs --tag)",
+    )
+    parser.add_argument("--tag", default="", help="suffix of the rows' names when --set is given, e.g. _hlr1e-4")
     parser.add_argument("--plot-only", action="store_true")
     args = parser.parse_args()
+    overrides = parse_overrides(args.set)
+    if overrides and not args.tag:
+        parser.error("--set changes the settings, so give the rows a --tag to tell them apart")
 
     if not args.plot_only:
         jobs = [(algo, seed) for seed in args.seeds for algo in args.algos]
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
             futures = [
-                pool.submit(run, algo, args.env, seed, args.steps, args.eval_freq, args.eval_episodes, args.out)
+                pool.submit(
+                    run, algo, args.env, seed, args.steps, args.eval_freq, args.eval_episodes, args.out, overrides, args.tag
+                )
                 for algo, seed in jobs
             ]
             for future in futures:

@@ -1,0 +1,60 @@
+"""The learning benchmark's rows stay valid HIRO settings, and its ``--set`` overrides parse."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import gymnasium as gym
+import pytest
+
+import sb3_hiro_envs  # noqa: F401  (registers the envs)
+from sb3_hiro import HIRO
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def learning() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("learning_benchmark", ROOT / "benchmarks" / "learning.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_every_hiro_row_builds_on_pointmaze(learning: ModuleType) -> None:
+    params = {**learning.hiro_hyperparams("PointMaze-v0"), "buffer_size": 1000, "high_buffer_size": 1000}
+    for algo, row in learning.ALGOS.items():
+        if algo == "td3":
+            continue
+        model = HIRO("MlpPolicy", gym.make("PointMaze-v0"), **{**params, **row})
+        for key, value in row.items():
+            assert getattr(model, key) == value, (algo, key)
+
+
+def test_point_goal_presets_coincide(learning: ModuleType) -> None:
+    """On the Point tasks ``full`` and ``xy`` are the same goal (x, y): their benchmark rows are one row."""
+    specs = [
+        HIRO("MlpPolicy", "PointMaze-v0", goal_space=preset, buffer_size=100, high_buffer_size=100).resolved_goal_spec
+        for preset in ("full", "xy")
+    ]
+    assert specs[0].goal_indices == specs[1].goal_indices == (0, 1)
+    assert tuple(specs[0].goal_half_range) == tuple(specs[1].goal_half_range)
+
+
+def test_set_overrides_parse_literals_and_names(learning: ModuleType) -> None:
+    overrides = learning.parse_overrides(
+        ["high_actor_learning_rate=1e-4", "correction=fun", "c=5", "correction_std_scale=0.25"]
+    )
+    assert overrides == {"high_actor_learning_rate": 1e-4, "correction": "fun", "c": 5, "correction_std_scale": 0.25}
+    assert learning.parse_overrides(["correction=None"]) == {"correction": None}
+
+
+@pytest.mark.parametrize("pair", ["high_actor_learning_rate", "=1", "not a name=1"])
+def test_set_rejects_malformed_pairs(learning: ModuleType, pair: str) -> None:
+    with pytest.raises(ValueError, match="KEY=VALUE"):
+        learning.parse_overrides([pair])
