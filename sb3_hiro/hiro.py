@@ -43,6 +43,14 @@ SelfHIRO = TypeVar("SelfHIRO", bound="HIRO")
 CRITIC_LOSSES = ("huber", "mse")
 
 
+def _noise_vector(name: str, value: Any, dims: int, units: str) -> np.ndarray:
+    """A noise std or clip given as a float or one value per dim, as a float32 vector of ``dims`` values."""
+    array = np.asarray(value, dtype=np.float64) if not isinstance(value, (str, bool)) and value is not None else None
+    if array is None or array.ndim > 1 or (array.ndim == 1 and array.shape[0] != dims) or not np.all(array >= 0):
+        raise ValueError(f"`{name}` must be a float >= 0 or a list of {dims} floats >= 0 (one per {units} dim), got {value!r}")
+    return np.broadcast_to(array, (dims,)).astype(np.float32)
+
+
 def _positive(name: str, value: float, integer: bool = False) -> None:
     if (integer and (not isinstance(value, (int, np.integer)) or isinstance(value, bool))) or not value > 0:
         kind = "a positive integer" if integer else "positive"
@@ -94,11 +102,17 @@ class HIRO(OffPolicyAlgorithm):
     :param high_train_freq: env steps between high-level updates
     :param high_gradient_steps: high-level gradient steps per ``high_train_freq`` env steps
     :param policy_delay: critic updates per actor and target update, both levels
-    :param target_policy_noise: std of the target policy smoothing noise (absolute units)
-    :param target_noise_clip: clip of that noise (absolute units)
+    :param target_policy_noise: std of the low level's target policy smoothing noise (env action
+        units; the release: 0.2 for both levels); a float or one value per action dim
+    :param target_noise_clip: clip of that noise (env action units); a float or one value per action dim
+    :param high_target_policy_noise: the same for the high level (goal units); ``None``: the value of
+        ``target_policy_noise``, which must then be a float
+    :param high_target_noise_clip: clip of the high level's target noise (goal units); ``None``: the
+        value of ``target_noise_clip``, which must then be a float
     :param exploration_noise: std of the low level's Gaussian exploration noise (env action units);
         a float or one value per action dim
-    :param high_exploration_noise: std of the high level's Gaussian exploration noise (goal units)
+    :param high_exploration_noise: std of the high level's Gaussian exploration noise (goal units);
+        a float or one value per goal dim
     :param reward_scale: scale of the high level's reward, ``reward_scale * sum of env rewards``
     :param correction: ``"sampling"``: the paper's off-policy correction; ``None``: no correction;
         ``"fun"``: FuN's transition policy gradient (the goal replaced by one sample of
@@ -184,8 +198,10 @@ class HIRO(OffPolicyAlgorithm):
         high_train_freq: int = 10,
         high_gradient_steps: int = 1,
         policy_delay: int = 2,
-        target_policy_noise: float = 0.2,
-        target_noise_clip: float = 0.5,
+        target_policy_noise: float | list[float] = 0.2,
+        target_noise_clip: float | list[float] = 0.5,
+        high_target_policy_noise: float | list[float] | None = None,
+        high_target_noise_clip: float | list[float] | None = None,
         exploration_noise: float | list[float] = 1.0,
         high_exploration_noise: float | list[float] = 1.0,
         reward_scale: float = 0.1,
@@ -253,6 +269,8 @@ class HIRO(OffPolicyAlgorithm):
         self.policy_delay = policy_delay
         self.target_policy_noise = target_policy_noise
         self.target_noise_clip = target_noise_clip
+        self.high_target_policy_noise = high_target_policy_noise
+        self.high_target_noise_clip = high_target_noise_clip
         self.exploration_noise = exploration_noise
         self.high_exploration_noise = high_exploration_noise
         self.reward_scale = reward_scale
@@ -481,14 +499,32 @@ class HIRO(OffPolicyAlgorithm):
         self._high_generator = th.Generator(device=self.device)
         self._high_generator.manual_seed(int(np.random.randint(2**31)) if self.seed is None else self.seed + 1)
 
-        # noise scales in [-1, 1] units of each level's action
-        low_half = th.as_tensor((self.action_space.high - self.action_space.low) / 2, dtype=th.float32, device=self.device)
-        high_half = th.as_tensor(self._goal_half_range, device=self.device)
-        self._noise_scale = {"low": 1.0 / low_half, "high": 1.0 / high_half}
-        self._exploration_std = {
-            "low": (np.asarray(self.exploration_noise, dtype=np.float32) / low_half.cpu().numpy()).astype(np.float32),
-            "high": (np.asarray(self.high_exploration_noise, dtype=np.float32) / self._goal_half_range).astype(np.float32),
+        # the noises, given in each level's own units (env action, goal), in the [-1, 1] units of its actor
+        low_half = ((self.action_space.high - self.action_space.low) / 2).astype(np.float32)
+        half = {"low": low_half, "high": self._goal_half_range}
+        units = {"low": "action", "high": "goal"}
+        for name in ("target_policy_noise", "target_noise_clip"):
+            if getattr(self, f"high_{name}") is None and np.ndim(getattr(self, name)) != 0:
+                raise ValueError(
+                    f"`{name}` is given per action dim ({getattr(self, name)!r}), so the high level cannot use it: "
+                    f"set `high_{name}` too (a float or {half['high'].shape[0]} values in goal units)"
+                )
+
+        def noise(name: str, level: str) -> np.ndarray:
+            """The noise argument ``name`` of ``level`` (``high_<name>``: ``None`` is the low level's)."""
+            value = getattr(self, name)
+            if value is None:
+                value = getattr(self, name.removeprefix("high_"))
+            return _noise_vector(name, value, half[level].shape[0], units[level]) / half[level]
+
+        self._target_noise = {
+            level: tuple(
+                th.as_tensor(noise(prefix + name, level), device=self.device)
+                for name in ("target_policy_noise", "target_noise_clip")
+            )
+            for level, prefix in (("low", ""), ("high", "high_"))
         }
+        self._exploration_std = {"low": noise("exploration_noise", "low"), "high": noise("high_exploration_noise", "high")}
         self._rollout_state: dict[str, np.ndarray] | None = None
 
     @staticmethod
@@ -795,7 +831,7 @@ class HIRO(OffPolicyAlgorithm):
         policy: TD3Policy,
         data: ReplayBufferSamples,
         gamma: float,
-        noise_scale: th.Tensor,
+        target_noise: tuple[th.Tensor, th.Tensor],
         update_actor: bool,
         generator: th.Generator | None = None,
     ) -> tuple[float, float | None]:
@@ -806,16 +842,15 @@ class HIRO(OffPolicyAlgorithm):
         :param policy: the level's TD3 policy
         :param data: a minibatch (actions scaled to [-1, 1])
         :param gamma: the level's discount
-        :param noise_scale: 1 / action half-range, to turn absolute noise into [-1, 1] units
+        :param target_noise: std and clip of the target policy smoothing noise, per action dim, in [-1, 1] units
         :param update_actor: also update the actor and the target networks (every ``policy_delay``)
         :param generator: random generator of the target policy noise (default: torch's global one)
         :return: critic loss, actor loss (None if not updated)
         """
         with th.no_grad():
             noise = th.randn(data.actions.shape, generator=generator, device=data.actions.device)
-            noise = noise * (self.target_policy_noise * noise_scale)
-            clip = self.target_noise_clip * noise_scale
-            noise = th.maximum(th.minimum(noise, clip), -clip)
+            std, clip = target_noise
+            noise = th.maximum(th.minimum(noise * std, clip), -clip)
             next_actions = (policy.actor_target(data.next_observations) + noise).clamp(-1, 1)
             next_q = th.cat(policy.critic_target(data.next_observations, next_actions), dim=1)
             next_q, _ = th.min(next_q, dim=1, keepdim=True)
@@ -849,7 +884,7 @@ class HIRO(OffPolicyAlgorithm):
             if self.representation is not None:
                 data = self._train_representation(data)
             critic_loss, actor_loss = self._td3_update(
-                self.policy, data, self.gamma, self._noise_scale["low"], self._n_updates % self.policy_delay == 0
+                self.policy, data, self.gamma, self._target_noise["low"], self._n_updates % self.policy_delay == 0
             )
             self.logger.record_mean("train/low/critic_loss", critic_loss)
             if actor_loss is not None:
@@ -878,10 +913,8 @@ class HIRO(OffPolicyAlgorithm):
         """
         assert self.representation is not None
         with th.no_grad():
-            noise = th.randn(samples.actions.shape, device=samples.actions.device) * (
-                self.target_policy_noise * self._noise_scale["low"]
-            )
-            clip = self.target_noise_clip * self._noise_scale["low"]
+            std, clip = self._target_noise["low"]
+            noise = th.randn(samples.actions.shape, device=samples.actions.device) * std
             noise = th.maximum(th.minimum(noise, clip), -clip)
         data, loss = goal_representations.representation_update(
             self.representation,
@@ -923,7 +956,7 @@ class HIRO(OffPolicyAlgorithm):
             data, correction_stats = self.high_replay_buffer.relabel(batch, self._correction_actor, self._high_generator)
             update_actor = (first_update + i + 1) % self.policy_delay == 0
             critic_loss, actor_loss = self._td3_update(
-                self.high_policy, data, gamma, self._noise_scale["high"], update_actor, generator=self._high_generator
+                self.high_policy, data, gamma, self._target_noise["high"], update_actor, generator=self._high_generator
             )
             step_stats = {"train/high/critic_loss": critic_loss}
             if actor_loss is not None:
@@ -985,7 +1018,7 @@ class HIRO(OffPolicyAlgorithm):
             "high_replay_buffer",
             "low_input",
             "_lr_schedules",
-            "_noise_scale",
+            "_target_noise",
             "_exploration_std",
             "_rollout_state",
             "_high_job",

@@ -6,6 +6,7 @@ from gymnasium import spaces
 from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from tiny_env import TinyPointEnv
 
 from sb3_hiro import HIRO
@@ -237,11 +238,62 @@ class UnboundedNoDefaultsEnv(gym.Env):
         (TinyPointEnv(), {"correction": "magic"}, "Unknown correction='magic'; allowed values"),
         (TinyPointEnv(), {"critic_loss": "l1"}, "Unknown critic_loss='l1'"),
         (TinyPointEnv(), {"goal_space": "xyz"}, "Unknown goal_space='xyz'"),
+        (TinyPointEnv(), {"exploration_noise": [0.1, 0.2, 0.3]}, r"`exploration_noise` must be .* list of 2 .*action"),
+        (TinyPointEnv(), {"high_exploration_noise": -1.0}, r"`high_exploration_noise` must be a float >= 0"),
+        (TinyPointEnv(), {"target_noise_clip": "wide"}, r"`target_noise_clip` must be a float >= 0"),
+        (TinyPointEnv(), {"target_policy_noise": [0.2, 0.05]}, r"set `high_target_policy_noise` too"),
+        (
+            TinyPointEnv(),
+            {"target_policy_noise": [0.2, 0.05], "high_target_policy_noise": [0.1]},
+            r"`high_target_policy_noise` must be .* list of 2 .*goal",
+        ),
     ],
 )
 def test_bad_input_gets_a_clear_error(env, kwargs, match):
     with pytest.raises(ValueError, match=match):
         HIRO("MlpPolicy", env, **kwargs)
+
+
+def test_target_policy_noise_per_dim_in_each_levels_units():
+    """TD3's target smoothing noise: given per dim in env action / goal units, clipped per dim."""
+    model = make_model(
+        target_policy_noise=[0.2, 0.05],
+        target_noise_clip=[0.5, 0.1],
+        high_target_policy_noise=0.3,
+        high_target_noise_clip=0.6,
+    )
+    low_std, low_clip = model._target_noise["low"]  # TinyPointEnv: actions +-1, goals +-3
+    np.testing.assert_allclose(low_std.numpy(), [0.2, 0.05])
+    np.testing.assert_allclose(low_clip.numpy(), [0.5, 0.1])
+    high_std, high_clip = model._target_noise["high"]
+    np.testing.assert_allclose(high_std.numpy(), [0.1, 0.1], rtol=1e-6)
+    np.testing.assert_allclose(high_clip.numpy(), [0.2, 0.2], rtol=1e-6)
+
+    # the noise the low level's TD target sees: next actions minus the target actor's
+    n = 20_000
+    policy = model.policy
+    observations = th.zeros((n, *policy.observation_space.shape))
+    seen = {}
+    critic_target = policy.critic_target.forward
+
+    def spy(obs, actions):
+        seen["actions"] = actions
+        return critic_target(obs, actions)
+
+    policy.critic_target.forward = spy
+    data = ReplayBufferSamples(observations, th.zeros((n, 2)), observations, th.zeros((n, 1)), th.zeros((n, 1)))
+    model._td3_update(policy, data, 0.99, model._target_noise["low"], update_actor=False)
+    with th.no_grad():
+        noise = seen["actions"] - policy.actor_target(observations)
+    assert (noise.abs().amax(dim=0) <= th.tensor([0.5, 0.1]) + 1e-5).all()
+    std = noise.std(dim=0).numpy()
+    assert 0.17 < std[0] < 0.2 and 0.04 < std[1] < 0.05  # truncated at 2.5 and 2 stds
+
+
+def test_default_target_noise_is_the_releases_absolute_value():
+    model = make_model()
+    np.testing.assert_allclose(model._target_noise["low"][0].numpy(), [0.2, 0.2])
+    np.testing.assert_allclose(model._target_noise["high"][1].numpy(), [0.5 / 3, 0.5 / 3], rtol=1e-6)
 
 
 def test_loading_for_other_spaces_is_a_clear_error(tmp_path):
