@@ -45,7 +45,10 @@ CRITIC_LOSSES = ("huber", "mse")
 
 def _noise_vector(name: str, value: Any, dims: int, units: str) -> np.ndarray:
     """A noise std or clip given as a float or one value per dim, as a float32 vector of ``dims`` values."""
-    array = np.asarray(value, dtype=np.float64) if not isinstance(value, (str, bool)) and value is not None else None
+    try:
+        array = np.asarray(value, dtype=np.float64) if not isinstance(value, (str, bool)) and value is not None else None
+    except (TypeError, ValueError):  # e.g. a list with a string in it
+        array = None
     if array is None or array.ndim > 1 or (array.ndim == 1 and array.shape[0] != dims) or not np.all(array >= 0):
         raise ValueError(f"`{name}` must be a float >= 0 or a list of {dims} floats >= 0 (one per {units} dim), got {value!r}")
     return np.broadcast_to(array, (dims,)).astype(np.float32)

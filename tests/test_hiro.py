@@ -241,6 +241,7 @@ class UnboundedNoDefaultsEnv(gym.Env):
         (TinyPointEnv(), {"exploration_noise": [0.1, 0.2, 0.3]}, r"`exploration_noise` must be .* list of 2 .*action"),
         (TinyPointEnv(), {"high_exploration_noise": -1.0}, r"`high_exploration_noise` must be a float >= 0"),
         (TinyPointEnv(), {"target_noise_clip": "wide"}, r"`target_noise_clip` must be a float >= 0"),
+        (TinyPointEnv(), {"exploration_noise": [0.1, "x"]}, r"`exploration_noise` must be a float >= 0"),
         (TinyPointEnv(), {"target_policy_noise": [0.2, 0.05]}, r"set `high_target_policy_noise` too"),
         (
             TinyPointEnv(),
