@@ -279,9 +279,14 @@ def main() -> None:
     parser.add_argument("--tag", default="", help="suffix of the rows' names when --set is given, e.g. _hlr1e-4")
     parser.add_argument("--plot-only", action="store_true")
     args = parser.parse_args()
-    overrides = parse_overrides(args.set)
+    try:
+        overrides = parse_overrides(args.set)
+    except ValueError as error:
+        parser.error(str(error))
     if overrides and not args.tag:
         parser.error("--set changes the settings, so give the rows a --tag to tell them apart")
+    if overrides and "td3" in args.algos:
+        parser.error("--set applies to HIRO's rows only; run td3 in a command of its own")
 
     if not args.plot_only:
         jobs = [(algo, seed) for seed in args.seeds for algo in args.algos]
