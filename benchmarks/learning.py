@@ -13,6 +13,10 @@ Usage::
     python benchmarks/learning.py --env PointMaze-v0 --algos hiro hiro_no_correction td3 \\
         --seeds 0 1 2 --steps 200000 --eval-freq 10000 --eval-episodes 10 --out results/pointmaze
 
+``--set KEY=VALUE ... --tag NAME`` runs HIRO's rows with changed settings, named ``<algo>NAME``::
+
+    python benchmarks/learning.py --algos hiro --set high_actor_learning_rate=1e-4 --tag _hlr1e-4
+
 It writes ``runs/<algo>_seed<k>.csv`` (one row per evaluation), ``models/<algo>_seed<k>.zip``,
 ``curves.csv`` (mean and standard error over seeds) and ``curves.png`` in ``--out``.
 ``--plot-only`` redraws from existing CSVs.
