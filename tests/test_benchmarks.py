@@ -36,7 +36,7 @@ def test_every_hiro_row_builds_on_pointmaze(learning: ModuleType) -> None:
             assert getattr(model, key) == value, (algo, key)
 
 
-def test_point_goal_presets_coincide(learning: ModuleType) -> None:
+def test_point_goal_presets_coincide() -> None:
     """On the Point tasks ``full`` and ``xy`` are the same goal (x, y): their benchmark rows are one row."""
     specs = [
         HIRO("MlpPolicy", "PointMaze-v0", goal_space=preset, buffer_size=100, high_buffer_size=100).resolved_goal_spec
