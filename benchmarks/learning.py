@@ -121,12 +121,17 @@ def run(
     out: str,
     overrides: dict[str, Any] | None = None,
     tag: str = "",
+    probe_trials: int = 50,
+    probe_fraction: float = 0.2,
 ) -> str:
     """
     One seed of one algorithm; returns the path of its CSV.
 
     :param overrides: HIRO keyword arguments applied over the task's entry and the row's own
     :param tag: appended to the algorithm's name in the files and the legend (``<algo><tag>``)
+    :param probe_trials: trials of :func:`sb3_hiro.diagnostics.low_level_probe` at each evaluation
+        (HIRO with raw goals only; 0: no probe)
+    :param probe_fraction: the probe's x, y subgoals, in ``±probe_fraction`` of the goal half-range
     """
     if algo == "td3" and overrides:
         raise ValueError("--set applies to HIRO's rows only; run td3 in a command of its own")
@@ -139,6 +144,7 @@ def run(
     from stable_baselines3.common.noise import NormalActionNoise
 
     from sb3_hiro import HIRO
+    from sb3_hiro.diagnostics import low_level_probe
 
     params = hiro_hyperparams(env_id)
     env = gym.make(env_id)
@@ -173,6 +179,7 @@ def run(
         "episode_return",
         "subgoal_final_distance",
         "subgoal_distance_ratio",
+        "low_level_probe",
         "wall_s",
     ]
     start = time.time()
@@ -190,6 +197,10 @@ def run(
                 key = f"rollout/{metric}"
                 row[metric] = self.logger.name_to_value.pop(key, float("nan"))
                 self.logger.name_to_count.pop(key, None)
+            # the low level alone, on fixed x, y subgoals (its own subgoals above move with the high level)
+            row["low_level_probe"] = float("nan")
+            if algo != "td3" and probe_trials > 0 and model.representation is None:
+                row["low_level_probe"] = float(np.mean(low_level_probe(model, env_id, probe_trials, probe_fraction, seed)))
             row["wall_s"] = round(time.time() - start, 1)
             with open(path, "a", newline="") as f:
                 csv.DictWriter(f, fieldnames=fields).writerow(row)
@@ -203,6 +214,10 @@ def run(
     return str(path)
 
 
+#: the columns of ``runs/*.csv`` that ``curves.csv`` averages over seeds
+METRICS = ("success_rate", "final_distance", "subgoal_final_distance", "subgoal_distance_ratio", "low_level_probe")
+
+
 def aggregate(out: str) -> list[dict[str, Any]]:
     """Mean and standard error over seeds at each evaluation step, per algorithm."""
     rows: dict[tuple[str, int], list[dict[str, str]]] = {}
@@ -213,7 +228,7 @@ def aggregate(out: str) -> list[dict[str, Any]]:
     curves = []
     for (algo, step), group in sorted(rows.items()):
         entry: dict[str, Any] = {"algo": algo, "step": step, "n_seeds": len(group)}
-        for key in ("success_rate", "final_distance", "subgoal_final_distance", "subgoal_distance_ratio"):
+        for key in METRICS:
             values = np.array([float(r.get(key) or "nan") for r in group])
             entry[f"{key}_mean"] = float(np.nanmean(values)) if np.isfinite(values).any() else float("nan")
             entry[f"{key}_se"] = float(np.nanstd(values) / np.sqrt(max(1, np.isfinite(values).sum())))
@@ -237,6 +252,7 @@ def plot(curves: list[dict[str, Any]], out: str, title: str) -> None:
         ("final_distance", "final distance to the eval target"),
         ("subgoal_final_distance", "low level: distance to its subgoal\nat the end of each window (training)"),
         ("subgoal_distance_ratio", "low level: that distance / the distance\nat the window's start (training)"),
+        ("low_level_probe", "low level probed on fixed x, y subgoals:\ndistance left / distance asked for"),
     ]
     # runs recorded before a metric existed leave its column empty: draw only panels with data
     panels = [(key, label) for key, label in panels if any(np.isfinite(float(c[f"{key}_mean"])) for c in curves)]
@@ -281,6 +297,15 @@ def main() -> None:
         help="HIRO keyword arguments over the task's entry, e.g. high_actor_learning_rate=1e-4 (needs --tag)",
     )
     parser.add_argument("--tag", default="", help="suffix of the rows' names when --set is given, e.g. _hlr1e-4")
+    parser.add_argument(
+        "--probe-trials",
+        type=int,
+        default=50,
+        help="trials of the low-level probe (sb3_hiro.diagnostics.low_level_probe) at each evaluation; 0: none",
+    )
+    parser.add_argument(
+        "--probe-fraction", type=float, default=0.2, help="the probe's x, y subgoals, in ±this share of the goal half-range"
+    )
     parser.add_argument("--plot-only", action="store_true")
     args = parser.parse_args()
     try:
@@ -291,13 +316,28 @@ def main() -> None:
         parser.error("--set changes the settings, so give the rows a --tag to tell them apart")
     if overrides and "td3" in args.algos:
         parser.error("--set applies to HIRO's rows only; run td3 in a command of its own")
+    if args.probe_trials < 0:
+        parser.error(f"--probe-trials must be 0 (no probe) or a positive number of trials, got {args.probe_trials}")
+    if not 0.0 < args.probe_fraction <= 1.0:
+        parser.error(f"--probe-fraction must be in (0, 1] (a share of the goal half-range), got {args.probe_fraction}")
 
     if not args.plot_only:
         jobs = [(algo, seed) for seed in args.seeds for algo in args.algos]
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
             futures = [
                 pool.submit(
-                    run, algo, args.env, seed, args.steps, args.eval_freq, args.eval_episodes, args.out, overrides, args.tag
+                    run,
+                    algo,
+                    args.env,
+                    seed,
+                    args.steps,
+                    args.eval_freq,
+                    args.eval_episodes,
+                    args.out,
+                    overrides,
+                    args.tag,
+                    args.probe_trials,
+                    args.probe_fraction,
                 )
                 for algo, seed in jobs
             ]

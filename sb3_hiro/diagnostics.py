@@ -1,0 +1,71 @@
+"""
+Diagnostics of a HIRO model that the learning curves alone do not show.
+
+:func:`low_level_probe` measures the low level on its own, apart from the goals its high level
+happens to propose: from states visited under random actions it is given an x, y subgoal in
+``±fraction`` of the goal half-range (every other goal dim asks to keep the state as it is) and acts
+deterministically for c steps, the goal carried by the goal transition h (eq. (3)). The distance
+left over the distance asked for is 1 where it did not get closer and 0 where it reached the subgoal.
+The high level's subgoals move with its own training, so the low level's distance to *them*
+(``rollout/subgoal_final_distance``) can stay flat while the low level learns; the probe's goals do
+not move.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import gymnasium as gym
+import numpy as np
+
+if TYPE_CHECKING:
+    from sb3_hiro.hiro import HIRO
+
+
+def low_level_probe(model: HIRO, env_id: str, trials: int = 50, fraction: float = 0.2, seed: int = 0) -> np.ndarray:
+    """
+    How far the low level gets towards fixed x, y subgoals in c steps.
+
+    Deterministic for a given model and ``seed``; it steps its own env and leaves the model's
+    training state (buffers, random generators, schedules) alone.
+
+    :param model: a HIRO model with raw goals (``goal_representation="raw"``) whose first two goal
+        dims are x, y
+    :param env_id: the Gymnasium ID of its task
+    :param trials: number of subgoals asked for
+    :param fraction: the subgoals' x, y offsets are uniform in ``±fraction`` of the goal half-range
+    :param seed: seeds the env, its random actions and the subgoals
+    :return: x, y distance left after c steps / x, y distance asked for, one value per trial
+    """
+    if model.representation is not None:
+        raise ValueError(
+            f"low_level_probe needs raw goals with x, y as their first two dims, got "
+            f"goal_representation={model.goal_representation!r}: the learned phi has no x, y to aim at"
+        )
+    if trials < 1:
+        raise ValueError(f"trials must be a positive integer, got {trials!r}")
+    if not 0.0 < fraction <= 1.0:
+        raise ValueError(f"fraction must be in (0, 1] (a share of the goal half-range), got {fraction!r}")
+    half_range = model._goal_half_range
+    env = gym.make(env_id)
+    env.action_space.seed(seed)
+    rng = np.random.default_rng(seed)
+    ratios = np.empty(trials)
+    for trial in range(trials):
+        obs, _ = env.reset(seed=seed + trial)
+        for _ in range(rng.integers(0, 50)):
+            obs, *_ = env.step(env.action_space.sample())
+        offset = np.zeros_like(half_range)
+        offset[:2] = rng.uniform(-fraction, fraction, 2) * half_range[:2]
+        subgoal = model.low_input.goal_dims(obs.astype(np.float32)) + offset  # absolute goal: s_t + g_t
+        for _ in range(model.c):
+            obs32 = obs.astype(np.float32)[None]
+            goal = (subgoal - model.low_input.goal_dims(obs32)[0])[None]  # h: g_{t+1} = s_t + g_t - s_{t+1}
+            scaled = model._low_level_actions(model.low_input(obs32, goal.astype(np.float32)), explore=False)
+            obs, _, terminated, truncated, _ = env.step(model.policy.unscale_action(scaled)[0])
+            if terminated or truncated:
+                break
+        left = subgoal[:2] - model.low_input.goal_dims(obs.astype(np.float32))[:2]
+        ratios[trial] = np.linalg.norm(left) / max(float(np.linalg.norm(offset[:2])), 1e-8)
+    env.close()
+    return ratios
