@@ -8,6 +8,7 @@ from pathlib import Path
 from types import ModuleType
 
 import gymnasium as gym
+import numpy as np
 import pytest
 
 import sb3_hiro_envs  # noqa: F401  (registers the envs)
@@ -58,3 +59,17 @@ def test_set_overrides_parse_literals_and_names(learning: ModuleType) -> None:
 def test_set_rejects_malformed_pairs(learning: ModuleType, pair: str) -> None:
     with pytest.raises(ValueError, match="KEY=VALUE"):
         learning.parse_overrides([pair])
+
+
+def test_runs_record_the_low_level_probe_for_hiro_only(learning: ModuleType, tmp_path: Path) -> None:
+    import csv
+
+    for algo in ("hiro", "td3"):
+        path = learning.run(algo, "PointMaze-v0", 0, 200, 100, 1, str(tmp_path), probe_trials=2, probe_fraction=0.4)
+        with open(path) as f:
+            rows = list(csv.DictReader(f))
+        assert [int(row["step"]) for row in rows] == [100, 200]
+        probes = [float(row["low_level_probe"]) for row in rows]
+        assert all(np.isfinite(probes)) if algo == "hiro" else all(np.isnan(probes))
+    curves = learning.aggregate(str(tmp_path))
+    assert {"low_level_probe_mean", "low_level_probe_se"} <= set(curves[0])
