@@ -5,11 +5,15 @@ From states visited under random actions, the low level alone gets a goal that a
 move (uniform in ``±--fraction`` of the goal half-range, every other goal dim 0: keep the rest of
 the state) and acts deterministically for c steps, the goal carried by h. The probe reports the
 x, y distance left as a share of the distance asked for (1: it did not get closer; 0: it reached
-the subgoal), for the saved model and for a freshly initialised one of the same settings.
+the subgoal), for the saved model and for a freshly initialised one of the same settings. On the
+Point tasks ``--steer`` adds a hand-written low level that steers straight at its goal
+(:func:`sb3_hiro.diagnostics.point_steering_controller`): what is reachable in c steps.
 
 Usage::
 
     python benchmarks/probe_low_level.py --model results/antmaze/models/hiro_seed0.zip --env AntMaze-v0
+    python benchmarks/probe_low_level.py --model results/pointmaze/models/hiro_seed0.zip --env PointMaze-v0 \
+        --fraction 0.4 --steer
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ import numpy as np
 
 import sb3_hiro  # noqa: F401  (registers the envs)
 from sb3_hiro import HIRO
-from sb3_hiro.diagnostics import low_level_probe
+from sb3_hiro.diagnostics import low_level_probe, point_steering_controller
 
 
 def main() -> None:
@@ -30,12 +34,21 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=100)
     parser.add_argument("--fraction", type=float, default=0.2, help="x, y goals in ±fraction of the goal half-range")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--steer", action="store_true", help="also probe a hand-written Point low level (Point tasks only)")
     args = parser.parse_args()
 
     trained = HIRO.load(args.model, custom_objects={"buffer_size": 1, "high_buffer_size": 1})
     kwargs = {key: getattr(trained, key) for key in ("goal_space", "c", "policy_kwargs", "high_policy_kwargs")}
     untrained = HIRO("MlpPolicy", args.env, buffer_size=1, high_buffer_size=1, seed=args.seed, **kwargs)
-    for name, model in (("untrained", untrained), ("trained", trained)):
+    models = [("untrained", untrained), ("trained", trained)]
+    if args.steer:
+        steered = HIRO("MlpPolicy", args.env, buffer_size=1, high_buffer_size=1, seed=args.seed, **kwargs)
+        try:
+            steered._low_level_actions = point_steering_controller(steered)
+        except ValueError as error:
+            parser.error(f"--steer: {error}")
+        models.append(("steering", steered))
+    for name, model in models:
         ratios = low_level_probe(model, args.env, args.trials, args.fraction, args.seed)
         print(
             f"{name:9s} low level: x, y distance left after c={model.c} steps / distance asked for: "
