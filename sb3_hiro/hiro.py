@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import io
 import pathlib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, ClassVar, TypeVar
 
@@ -87,6 +88,9 @@ class HIRO(OffPolicyAlgorithm):
         ``sb3_hiro_envs`` task has).
     :param goal_space: name of a goal preset of the env (``"full"``: the paper's 15 qpos dims of the
         ant; ``"xy"``: the position only); ``None`` takes the env's default (the paper's)
+    :param goal_half_range: replaces the goal spec's half-range of each goal dim (one float for all
+        dims, or one per dim): the high level proposes goals in ``[-goal_half_range, goal_half_range]``.
+        ``None`` keeps the spec's (the release's: x, y 10 for the ant)
     :param c: the paper's c: env steps between two high-level decisions
     :param learning_rate: critic learning rate of both levels (constant or schedule)
     :param actor_learning_rate: actor learning rate of both levels (constant or schedule)
@@ -183,6 +187,7 @@ class HIRO(OffPolicyAlgorithm):
         env: GymEnv | str,
         goal_spec: GoalSpec | Mapping[str, Any] | None = None,
         goal_space: str | None = None,
+        goal_half_range: float | Sequence[float] | None = None,
         c: int = 10,
         learning_rate: float | Schedule = 1e-3,
         actor_learning_rate: float | Schedule = 1e-4,
@@ -260,6 +265,7 @@ class HIRO(OffPolicyAlgorithm):
         )
         self.goal_spec = goal_spec
         self.goal_space = goal_space
+        self.goal_half_range = goal_half_range
         self.c = c
         self.actor_learning_rate = actor_learning_rate
         self.high_learning_rate = high_learning_rate
@@ -377,7 +383,24 @@ class HIRO(OffPolicyAlgorithm):
                 )
             spec = GoalSpec.from_dict(defaults, preset=self.goal_space)
         assert isinstance(self.observation_space, spaces.Box)
-        return spec.resolve(self.observation_space)
+        spec = spec.resolve(self.observation_space)
+        if self.goal_half_range is None:
+            return spec
+        if self.goal_representation != "raw":
+            raise ValueError(
+                f"goal_half_range={self.goal_half_range!r} sets the range of raw goals, but "
+                f"goal_representation={self.goal_representation!r}: learned goals live in [-1, 1]^d; leave it None"
+            )
+        try:
+            half_range = np.broadcast_to(np.asarray(self.goal_half_range, dtype=np.float64), (spec.goal_dim,))
+        except (TypeError, ValueError):
+            half_range = None
+        if half_range is None or not np.all(np.isfinite(half_range) & (half_range > 0)):
+            raise ValueError(
+                f"goal_half_range={self.goal_half_range!r} must be one positive number or {spec.goal_dim} of them "
+                f"(one per goal dim {spec.goal_indices}), all finite"
+            )
+        return dataclasses.replace(spec, goal_half_range=tuple(float(v) for v in half_range))
 
     def _setup_model(self) -> None:
         self._check_arguments()

@@ -203,6 +203,19 @@ def test_explicit_goal_spec_and_presets():
     assert model.low_observation_space.shape == (2 + 1,)
 
 
+def test_goal_half_range_overrides_the_spec_and_survives_save_load(tmp_path):
+    default = make_model().goal_action_space
+    model = make_model(goal_half_range=0.5)
+    assert np.all(model.goal_action_space.high == 0.5) and model.goal_action_space.shape == default.shape
+    per_dim = [0.5 * (i + 1) for i in range(default.shape[0])]
+    model = make_model(goal_half_range=per_dim)
+    assert np.allclose(model.goal_action_space.high, per_dim)
+    model.learn(120)  # warm-up goals and corrections use the new range
+    assert np.all(np.abs(model.high_replay_buffer.actions[: model.high_replay_buffer.pos]) <= np.asarray(per_dim) + 1e-6)
+    model.save(tmp_path / "model")
+    assert np.allclose(HIRO.load(tmp_path / "model").goal_action_space.high, per_dim)
+
+
 # ------------------------------------------------------------------ bad input
 class DictObsEnv(TinyPointEnv):
     def __init__(self):
@@ -238,6 +251,10 @@ class UnboundedNoDefaultsEnv(gym.Env):
         (TinyPointEnv(), {"correction": "magic"}, "Unknown correction='magic'; allowed values"),
         (TinyPointEnv(), {"critic_loss": "l1"}, "Unknown critic_loss='l1'"),
         (TinyPointEnv(), {"goal_space": "xyz"}, "Unknown goal_space='xyz'"),
+        (TinyPointEnv(), {"goal_half_range": -1.0}, r"goal_half_range=-1.0 must be one positive number or 2 of them"),
+        (TinyPointEnv(), {"goal_half_range": [1.0, 2.0, 3.0]}, r"goal_half_range=\[1.0, 2.0, 3.0\] must be one positive"),
+        (TinyPointEnv(), {"goal_half_range": "wide"}, r"goal_half_range='wide' must be one positive number"),
+        (TinyPointEnv(), {"goal_half_range": 1.0, "goal_representation": "learned"}, "learned goals live in"),
         (TinyPointEnv(), {"exploration_noise": [0.1, 0.2, 0.3]}, r"`exploration_noise` must be .* list of 2 .*action"),
         (TinyPointEnv(), {"high_exploration_noise": -1.0}, r"`high_exploration_noise` must be a float >= 0"),
         (TinyPointEnv(), {"target_noise_clip": "wide"}, r"`target_noise_clip` must be a float >= 0"),
