@@ -5,7 +5,9 @@ From states visited under random actions, the low level alone gets a goal that a
 move (uniform in ``±--fraction`` of the goal half-range, every other goal dim 0: keep the rest of
 the state) and acts deterministically for c steps, the goal carried by h. The probe reports the
 x, y distance left as a share of the distance asked for (1: it did not get closer; 0: it reached
-the subgoal), for the saved model and for a freshly initialised one of the same settings. On the
+the subgoal), for the saved model and for a freshly initialised one of the same settings. It also
+prints how often the trained high level asks for goals at the edge of the goal range
+(:func:`sb3_hiro.diagnostics.high_level_goal_saturation`). On the
 Point tasks ``--steer`` adds a hand-written low level that steers straight at its goal
 (:func:`sb3_hiro.diagnostics.point_steering_controller`): what is reachable in c steps.
 
@@ -24,7 +26,7 @@ import numpy as np
 
 import sb3_hiro  # noqa: F401  (registers the envs)
 from sb3_hiro import HIRO
-from sb3_hiro.diagnostics import low_level_probe, point_steering_controller
+from sb3_hiro.diagnostics import high_level_goal_saturation, low_level_probe, point_steering_controller
 
 
 def main() -> None:
@@ -55,6 +57,8 @@ def main() -> None:
             f"mean {ratios.mean():.2f} ± {ratios.std() / np.sqrt(len(ratios)):.2f} (median {np.median(ratios):.2f}, "
             f"{args.trials} trials)"
         )
+    edge = high_level_goal_saturation(trained, args.env, seed=args.seed)
+    print(f"trained   high level: share of goal dims at the edge of the range (|g| > 0.9 half-range): {edge:.2f}")
 
 
 if __name__ == "__main__":

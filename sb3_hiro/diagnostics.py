@@ -109,3 +109,42 @@ def point_steering_controller(model: HIRO) -> Callable[[np.ndarray, bool], np.nd
         return out
 
     return actions
+
+
+def high_level_goal_saturation(model: HIRO, env_id: str, episodes: int = 2, threshold: float = 0.9, seed: int = 0) -> float:
+    """
+    How often the high level asks for goals at the edge of the goal range.
+
+    The high level's actor ends in a tanh scaled to the goal range; where it sits at the edge, the
+    high level picks among the corners of the range (a direction, not a place) and its gradient
+    through the tanh is nearly 0. Runs deterministic evaluation episodes (``evaluate=True``) and
+    looks at the goal proposed at each of the high level's decisions (every c steps).
+
+    :param model: a HIRO model
+    :param env_id: the Gymnasium ID of its task
+    :param episodes: number of evaluation episodes
+    :param threshold: a goal dim counts as at the edge where ``|g| > threshold * half_range``
+    :param seed: seeds the episodes
+    :return: the share of goal dims at the edge, over all decisions of all episodes
+    """
+    import torch as th
+
+    if episodes < 1:
+        raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
+    if not 0.0 < threshold < 1.0:
+        raise ValueError(f"threshold must be in (0, 1) (a share of the goal half-range), got {threshold!r}")
+    env = gym.make(env_id, evaluate=True)
+    at_edge = []
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=seed + episode)
+        state, start, done, step = None, True, False, 0
+        while not done:
+            if step % model.c == 0:
+                with th.no_grad():
+                    scaled = model.high_policy.actor(th.as_tensor(obs[None], dtype=th.float32, device=model.device))
+                at_edge.append(scaled.abs().cpu().numpy()[0] > threshold)
+            action, state = model.predict(obs, state=state, episode_start=np.array([start]), deterministic=True)
+            obs, _, terminated, truncated, _ = env.step(action)
+            start, done, step = False, terminated or truncated, step + 1
+    env.close()
+    return float(np.mean(at_edge))

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch as th
 
 import sb3_hiro_envs  # noqa: F401  (registers the envs)
 from sb3_hiro import HIRO
-from sb3_hiro.diagnostics import low_level_probe, point_steering_controller
+from sb3_hiro.diagnostics import high_level_goal_saturation, low_level_probe, point_steering_controller
 
 
 def _point_model(**kwargs) -> HIRO:
@@ -51,3 +52,25 @@ def test_steering_controller_refuses_an_ant(goal_space: str) -> None:
     model = HIRO("MlpPolicy", "AntMaze-v0", goal_space=goal_space, buffer_size=100, high_buffer_size=100)
     with pytest.raises(ValueError, match="Point task"):
         point_steering_controller(model)
+
+
+class _ConstantGoal(th.nn.Module):
+    def __init__(self, value: float, goal_dim: int) -> None:
+        super().__init__()
+        self.value, self.goal_dim = value, goal_dim
+
+    def forward(self, obs: th.Tensor) -> th.Tensor:
+        return th.full((obs.shape[0], self.goal_dim), self.value)
+
+
+@pytest.mark.parametrize(("value", "share"), [(1.0, 1.0), (-0.95, 1.0), (0.5, 0.0)])
+def test_goal_saturation_counts_goals_at_the_edge_of_the_range(value: float, share: float) -> None:
+    model = _point_model()
+    model.high_policy.actor = _ConstantGoal(value, 2)
+    assert high_level_goal_saturation(model, "PointMaze-v0", episodes=1) == share
+
+
+@pytest.mark.parametrize(("kwargs", "match"), [({"episodes": 0}, "episodes"), ({"threshold": 1.0}, "threshold")])
+def test_goal_saturation_rejects_bad_arguments(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        high_level_goal_saturation(_point_model(), "PointMaze-v0", **kwargs)
