@@ -40,7 +40,9 @@ def main() -> None:
     args = parser.parse_args()
 
     trained = HIRO.load(args.model, custom_objects={"buffer_size": 1, "high_buffer_size": 1})
-    kwargs = {key: getattr(trained, key) for key in ("goal_space", "c", "policy_kwargs", "high_policy_kwargs")}
+    # the same goals (dims and range) as the trained model, so that all of them are asked the same x, y moves
+    keys = ("goal_spec", "goal_space", "goal_half_range", "c", "policy_kwargs", "high_policy_kwargs")
+    kwargs = {key: getattr(trained, key, None) for key in keys}  # models saved before goal_half_range lack it
     untrained = HIRO("MlpPolicy", args.env, buffer_size=1, high_buffer_size=1, seed=args.seed, **kwargs)
     models = [("untrained", untrained), ("trained", trained)]
     if args.steer:
@@ -50,6 +52,7 @@ def main() -> None:
         except ValueError as error:
             parser.error(f"--steer: {error}")
         models.append(("steering", steered))
+    assert all(np.array_equal(model._goal_half_range, trained._goal_half_range) for _, model in models)
     for name, model in models:
         ratios = low_level_probe(model, args.env, args.trials, args.fraction, args.seed)
         print(
