@@ -19,7 +19,10 @@ Usage::
 
 It writes ``runs/<algo>_seed<k>.csv`` (one row per evaluation), ``models/<algo>_seed<k>.zip``,
 ``curves.csv`` (mean and standard error over seeds) and ``curves.png`` in ``--out``.
-``--plot-only`` redraws from existing CSVs.
+``--plot-only`` redraws from existing CSVs. Besides the evaluation, each row of a HIRO run holds the
+low level's distance to its own subgoals over the training windows since the last evaluation, and
+the low level probed alone on fixed x, y subgoals (``low_level_probe``: ``--probe-trials`` moves in
+``±--probe-fraction`` of the goal half-range, see :func:`sb3_hiro.diagnostics.low_level_probe`).
 """
 
 from __future__ import annotations
