@@ -16,6 +16,7 @@ Usage::
     python benchmarks/probe_low_level.py --model results/antmaze/models/hiro_seed0.zip --env AntMaze-v0
     python benchmarks/probe_low_level.py --model results/pointmaze/models/hiro_seed0.zip --env PointMaze-v0 \
         --fraction 0.4 --steer
+    python benchmarks/probe_low_level.py --env AntMaze-v0 --goal-space xy --fraction 0.05   # untrained only
 """
 
 from __future__ import annotations
@@ -31,20 +32,26 @@ from sb3_hiro.diagnostics import high_level_goal_saturation, low_level_probe, po
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--model", required=True)
+    parser.add_argument("--model", help="a saved HIRO model; without it, only the untrained references are probed")
+    parser.add_argument("--goal-space", help="without --model: the goal preset of the untrained models (default: the env's)")
     parser.add_argument("--env", default="AntMaze-v0")
     parser.add_argument("--trials", type=int, default=100)
     parser.add_argument("--fraction", type=float, default=0.2, help="x, y goals in ±fraction of the goal half-range")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--steer", action="store_true", help="also probe a hand-written Point low level (Point tasks only)")
     args = parser.parse_args()
+    if args.model is not None and args.goal_space is not None:
+        parser.error("--goal-space is for the untrained models without --model; a saved model has its own")
 
-    trained = HIRO.load(args.model, custom_objects={"buffer_size": 1, "high_buffer_size": 1})
-    # the same goals (dims and range) as the trained model, so that all of them are asked the same x, y moves
-    keys = ("goal_spec", "goal_space", "goal_half_range", "c", "policy_kwargs", "high_policy_kwargs")
-    kwargs = {key: getattr(trained, key, None) for key in keys}  # models saved before goal_half_range lack it
+    trained = None
+    kwargs = {"goal_space": args.goal_space}
+    if args.model is not None:
+        trained = HIRO.load(args.model, custom_objects={"buffer_size": 1, "high_buffer_size": 1})
+        # the same goals (dims and range) as the trained model, so that all of them are asked the same x, y moves
+        keys = ("goal_spec", "goal_space", "goal_half_range", "c", "policy_kwargs", "high_policy_kwargs")
+        kwargs = {key: getattr(trained, key, None) for key in keys}  # models saved before goal_half_range lack it
     untrained = HIRO("MlpPolicy", args.env, buffer_size=1, high_buffer_size=1, seed=args.seed, **kwargs)
-    models = [("untrained", untrained), ("trained", trained)]
+    models = [("untrained", untrained)] + ([("trained", trained)] if trained is not None else [])
     if args.steer:
         steered = HIRO("MlpPolicy", args.env, buffer_size=1, high_buffer_size=1, seed=args.seed, **kwargs)
         try:
@@ -52,7 +59,7 @@ def main() -> None:
         except ValueError as error:
             parser.error(f"--steer: {error}")
         models.append(("steering", steered))
-    assert all(np.array_equal(model._goal_half_range, trained._goal_half_range) for _, model in models)
+    assert all(np.array_equal(model._goal_half_range, untrained._goal_half_range) for _, model in models)
     for name, model in models:
         ratios = low_level_probe(model, args.env, args.trials, args.fraction, args.seed)
         print(
@@ -60,8 +67,9 @@ def main() -> None:
             f"mean {ratios.mean():.2f} ± {ratios.std() / np.sqrt(len(ratios)):.2f} (median {np.median(ratios):.2f}, "
             f"{args.trials} trials)"
         )
-    edge = high_level_goal_saturation(trained, args.env, seed=args.seed)
-    print(f"trained   high level: share of goal dims at the edge of the range (|g| > 0.9 half-range): {edge:.2f}")
+    if trained is not None:
+        edge = high_level_goal_saturation(trained, args.env, seed=args.seed)
+        print(f"trained   high level: share of goal dims at the edge of the range (|g| > 0.9 half-range): {edge:.2f}")
 
 
 if __name__ == "__main__":
