@@ -4,7 +4,7 @@ Diagnostics of a HIRO model that the learning curves alone do not show.
 :func:`low_level_probe` measures the low level on its own, apart from the goals its high level
 happens to propose: from states visited under random actions it is given an x, y subgoal in
 ``±fraction`` of the goal half-range (every other goal dim asks to keep the state as it is) and acts
-deterministically for c steps, the goal carried by the goal transition h (eq. (3)). The distance
+deterministically for c steps, the goal carried by the goal transition h (eq. (1)). The distance
 left over the distance asked for is 1 where it did not get closer and 0 where it reached the subgoal.
 The high level's subgoals move with its own training, so the low level's distance to *them*
 (``rollout/subgoal_final_distance``) can stay flat while the low level learns; the probe's goals do
@@ -81,19 +81,21 @@ def point_steering_controller(model: HIRO) -> Callable[[np.ndarray, bool], np.nd
     speed that reaches it, slowed by the heading error left after this step's turn.
 
     It reads the yaw and the goal from the low level's input rows, so it runs through the same code
-    path as the learned low level (``low_level_probe`` with it scores about 0.1 on PointMaze-v0 with
-    ``fraction=0.4``: what is reachable in c = 10 steps of at most 0.2 and 0.25 rad each).
+    path as the learned low level (``low_level_probe`` with it leaves about 0.14 of the distance on
+    PointMaze-v0 with ``fraction=0.4``: what is reachable in c = 10 steps of at most 0.2 and 0.25 rad each).
 
     :param model: a HIRO model on a Point task (x, y goals; the agent's qpos x, y, yaw first)
     :return: a function ``(low_obs, explore) -> actions scaled to [-1, 1]``, like ``_low_level_actions``
     """
+    from sb3_hiro_envs.agents import PointAgent
+
     matches = np.flatnonzero(model.low_input.state_indices == 2)
     point_like = model.action_space.shape == (2,) and tuple(model.low_input.goal_indices) == (0, 1) and len(matches) == 1
     if model.representation is not None or not point_like:
         raise ValueError("point_steering_controller needs a Point task with raw x, y goals and the yaw at obs[2]")
     yaw_index = int(matches[0])
     half = (model.action_space.high - model.action_space.low) / 2  # speed 1, turn 0.25
-    max_step = 0.2  # PointAgent.SPEED_SCALE: the distance of one step at full speed
+    max_step = PointAgent.SPEED_SCALE  # the distance of one step at full speed
 
     def actions(low_obs: np.ndarray, explore: bool = False) -> np.ndarray:
         out = np.empty((len(low_obs), 2), dtype=np.float32)
