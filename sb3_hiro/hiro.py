@@ -44,15 +44,25 @@ SelfHIRO = TypeVar("SelfHIRO", bound="HIRO")
 CRITIC_LOSSES = ("huber", "mse")
 
 
+def _per_dim(value: Any, dims: int) -> np.ndarray | None:
+    """A float or one value per dim as a float64 vector of ``dims`` values; ``None`` if it is neither."""
+    if isinstance(value, (str, bool)) or value is None:
+        return None
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):  # e.g. a list with a string in it
+        return None
+    if array.ndim > 1 or (array.ndim == 1 and array.shape[0] != dims):
+        return None
+    return np.broadcast_to(array, (dims,))
+
+
 def _noise_vector(name: str, value: Any, dims: int, units: str) -> np.ndarray:
     """A noise std or clip given as a float or one value per dim, as a float32 vector of ``dims`` values."""
-    try:
-        array = np.asarray(value, dtype=np.float64) if not isinstance(value, (str, bool)) and value is not None else None
-    except (TypeError, ValueError):  # e.g. a list with a string in it
-        array = None
-    if array is None or array.ndim > 1 or (array.ndim == 1 and array.shape[0] != dims) or not np.all(array >= 0):
+    array = _per_dim(value, dims)
+    if array is None or not np.all(array >= 0):
         raise ValueError(f"`{name}` must be a float >= 0 or a list of {dims} floats >= 0 (one per {units} dim), got {value!r}")
-    return np.broadcast_to(array, (dims,)).astype(np.float32)
+    return array.astype(np.float32)
 
 
 def _positive(name: str, value: float, integer: bool = False) -> None:
@@ -391,10 +401,7 @@ class HIRO(OffPolicyAlgorithm):
                 f"goal_half_range={self.goal_half_range!r} sets the range of raw goals, but "
                 f"goal_representation={self.goal_representation!r}: learned goals live in [-1, 1]^d; leave it None"
             )
-        try:
-            half_range = np.broadcast_to(np.asarray(self.goal_half_range, dtype=np.float64), (spec.goal_dim,))
-        except (TypeError, ValueError):
-            half_range = None
+        half_range = _per_dim(self.goal_half_range, spec.goal_dim)
         if half_range is None or not np.all(np.isfinite(half_range) & (half_range > 0)):
             raise ValueError(
                 f"goal_half_range={self.goal_half_range!r} must be one positive number or {spec.goal_dim} of them "
