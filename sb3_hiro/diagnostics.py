@@ -14,7 +14,6 @@ a hand-written low level that steers straight at its goal.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -97,18 +96,18 @@ def point_steering_controller(model: HIRO) -> Callable[[np.ndarray, bool], np.nd
     half = (model.action_space.high - model.action_space.low) / 2  # speed 1, turn 0.25
     max_step = PointAgent.SPEED_SCALE  # the distance of one step at full speed
 
+    def wrap(angle: np.ndarray) -> np.ndarray:
+        return (angle + np.pi) % (2 * np.pi) - np.pi
+
     def actions(low_obs: np.ndarray, explore: bool = False) -> np.ndarray:
-        out = np.empty((len(low_obs), 2), dtype=np.float32)
-        for i, row in enumerate(low_obs):
-            yaw, (dx, dy) = float(row[yaw_index]), row[-2:]
-            angle = (math.atan2(dy, dx) - yaw + math.pi) % (2 * math.pi) - math.pi
-            sign = 1.0
-            if abs(angle) > math.pi / 2:  # reversing needs less turning
-                sign, angle = -1.0, (angle + 2 * math.pi) % (2 * math.pi) - math.pi
-            turn = min(max(angle, -half[1]), half[1])
-            speed = sign * min(1.0, math.hypot(dx, dy) / max_step) * max(0.0, math.cos(angle - turn))
-            out[i] = np.array([speed, turn]) / half
-        return out
+        yaw, dx, dy = low_obs[:, yaw_index], low_obs[:, -2], low_obs[:, -1]
+        angle = wrap(np.arctan2(dy, dx) - yaw)
+        reverse = np.abs(angle) > np.pi / 2  # reversing needs less turning
+        angle = np.where(reverse, wrap(angle + np.pi), angle)
+        turn = np.clip(angle, -half[1], half[1])
+        speed = np.minimum(1.0, np.hypot(dx, dy) / max_step) * np.maximum(0.0, np.cos(angle - turn))
+        speed = np.where(reverse, -speed, speed)
+        return (np.stack([speed, turn], axis=-1) / half).astype(np.float32)
 
     return actions
 
@@ -120,7 +119,7 @@ def high_level_goal_saturation(model: HIRO, env_id: str, episodes: int = 2, thre
     The high level's actor ends in a tanh scaled to the goal range; where it sits at the edge, the
     high level picks among the corners of the range (a direction, not a place) and its gradient
     through the tanh is nearly 0. Runs deterministic evaluation episodes (``evaluate=True``) and
-    looks at the goal proposed at each of the high level's decisions (every c steps).
+    looks at the goal proposed at each of the high level's decisions, as ``predict``'s state gives it.
 
     :param model: a HIRO model
     :param env_id: the Gymnasium ID of its task
@@ -129,8 +128,6 @@ def high_level_goal_saturation(model: HIRO, env_id: str, episodes: int = 2, thre
     :param seed: seeds the episodes
     :return: the share of goal dims at the edge, over all decisions of all episodes
     """
-    import torch as th
-
     if episodes < 1:
         raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
     if not 0.0 < threshold < 1.0:
@@ -139,14 +136,14 @@ def high_level_goal_saturation(model: HIRO, env_id: str, episodes: int = 2, thre
     at_edge = []
     for episode in range(episodes):
         obs, _ = env.reset(seed=seed + episode)
-        state, start, done, step = None, True, False, 0
+        state, start, done = None, True, False
         while not done:
-            if step % model.c == 0:
-                with th.no_grad():
-                    scaled = model.high_policy.actor(th.as_tensor(obs[None], dtype=th.float32, device=model.device))
-                at_edge.append(scaled.abs().cpu().numpy()[0] > threshold)
             action, state = model.predict(obs, state=state, episode_start=np.array([start]), deterministic=True)
+            subgoals, steps = state
+            if steps[0] == 1:  # a goal was set at this step: g = subgoal position - s_t on the goal dims
+                goal = subgoals[0] - model.low_input.goal_dims(obs.astype(np.float32))
+                at_edge.append(np.abs(goal) > threshold * model._goal_half_range)
             obs, _, terminated, truncated, _ = env.step(action)
-            start, done, step = False, terminated or truncated, step + 1
+            start, done = False, terminated or truncated
     env.close()
     return float(np.mean(at_edge))
