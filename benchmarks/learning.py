@@ -126,6 +126,8 @@ def run(
     tag: str = "",
     probe_trials: int = 50,
     probe_fraction: float = 0.2,
+    checkpoint: bool = False,
+    resume: bool = False,
 ) -> str:
     """
     One seed of one algorithm; returns the path of its CSV.
@@ -135,6 +137,9 @@ def run(
     :param probe_trials: trials of :func:`sb3_hiro.diagnostics.low_level_probe` at each evaluation
         (HIRO with raw goals only; 0: no probe)
     :param probe_fraction: the probe's x, y subgoals, in ``±probe_fraction`` of the goal half-range
+    :param checkpoint: at every evaluation, save the model and its replay buffers in ``<out>/checkpoints``
+    :param resume: continue from the run's checkpoint when there is one (its CSV rows up to the checkpoint
+        are kept; the episode running at the checkpoint is cut short, as after any ``load``)
     """
     if algo == "td3" and overrides:
         raise ValueError("--set applies to HIRO's rows only; run td3 in a command of its own")
@@ -173,6 +178,16 @@ def run(
 
     path = Path(out) / "runs" / f"{name}_seed{seed}.csv"
     path.parent.mkdir(parents=True, exist_ok=True)
+    saved = Path(out) / "checkpoints" / f"{name}_seed{seed}.zip"
+    saved_buffer = saved.with_name(f"{name}_seed{seed}_replay_buffer.pkl")
+    resumed_rows: list[dict[str, str]] = []
+    resumed = resume and saved.exists() and saved_buffer.exists()
+    if resumed:
+        model = type(model).load(saved, env=env)
+        model.load_replay_buffer(saved_buffer)
+        with open(path, newline="") as f:
+            resumed_rows = [row for row in csv.DictReader(f) if int(row["step"]) <= model.num_timesteps]
+        print(f"{name} seed {seed}: resumed from {saved} at step {model.num_timesteps}", flush=True)
     fields = [
         "algo",
         "seed",
@@ -185,7 +200,8 @@ def run(
         "low_level_probe",
         "wall_s",
     ]
-    start = time.time()
+    # wall time of the run, the stretches before a resume included
+    start = time.time() - (float(resumed_rows[-1]["wall_s"]) if resumed_rows else 0.0)
 
     class Evaluate(BaseCallback):
         def _on_step(self) -> bool:
@@ -208,11 +224,21 @@ def run(
             with open(path, "a", newline="") as f:
                 csv.DictWriter(f, fieldnames=fields).writerow(row)
             print(f"{name} seed {seed} step {step}: {row}", flush=True)
+            if checkpoint:
+                saved.parent.mkdir(parents=True, exist_ok=True)
+                # written beside, then renamed: a run stopped while saving keeps its previous checkpoint
+                model.save(saved.with_suffix(".tmp.zip"))
+                model.save_replay_buffer(saved_buffer.with_suffix(".tmp.pkl"))
+                os.replace(saved.with_suffix(".tmp.zip"), saved)
+                os.replace(saved_buffer.with_suffix(".tmp.pkl"), saved_buffer)
 
     with open(path, "w", newline="") as f:
-        csv.DictWriter(f, fieldnames=fields).writeheader()
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(resumed_rows)
     callback = Evaluate()
-    model.learn(steps, callback=callback, log_interval=None)
+    if steps > model.num_timesteps:
+        model.learn(steps - model.num_timesteps, callback=callback, log_interval=None, reset_num_timesteps=not resumed)
     model.save(Path(out) / "models" / f"{name}_seed{seed}")
     return str(path)
 
@@ -309,6 +335,16 @@ def main() -> None:
     parser.add_argument(
         "--probe-fraction", type=float, default=0.2, help="the probe's x, y subgoals, in ±this share of the goal half-range"
     )
+    parser.add_argument(
+        "--checkpoint",
+        action="store_true",
+        help="save each run's model and replay buffers in <out>/checkpoints at every evaluation",
+    )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue each run from its checkpoint where it has one (the rows after it are dropped)",
+    )
     parser.add_argument("--plot-only", action="store_true")
     args = parser.parse_args()
     try:
@@ -341,6 +377,8 @@ def main() -> None:
                     args.tag,
                     args.probe_trials,
                     args.probe_fraction,
+                    args.checkpoint,
+                    args.resume,
                 )
                 for algo, seed in jobs
             ]

@@ -73,3 +73,32 @@ def test_runs_record_the_low_level_probe_for_hiro_only(learning: ModuleType, tmp
         assert all(np.isfinite(probes)) if algo == "hiro" else all(np.isnan(probes))
     curves = learning.aggregate(str(tmp_path))
     assert {"low_level_probe_mean", "low_level_probe_se"} <= set(curves[0])
+
+
+@pytest.mark.parametrize("algo", ["hiro", "td3"])
+def test_a_checkpointed_run_resumes_where_it_stopped(learning: ModuleType, tmp_path: Path, algo: str) -> None:
+    """``--checkpoint`` then ``--resume``: the rows up to the checkpoint stay, training goes on from its step."""
+    import csv
+
+    args = (algo, "PointMaze-v0", 0)
+    learning.run(*args, 200, 100, 1, str(tmp_path), probe_trials=2, checkpoint=True)
+    name = f"{algo}_seed0"
+    assert (tmp_path / "checkpoints" / f"{name}.zip").exists()
+    assert (tmp_path / "checkpoints" / f"{name}_replay_buffer.pkl").exists()
+    assert not list((tmp_path / "checkpoints").glob("*.tmp.*"))
+    # a row written after the checkpoint (as by a run stopped between the two) is dropped on resume
+    with open(tmp_path / "runs" / f"{name}.csv", "a") as f:
+        f.write(f"{algo},0,250,0,0,0,0,0,0,1\n")
+    path = learning.run(*args, 400, 100, 1, str(tmp_path), probe_trials=2, checkpoint=True, resume=True)
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    assert [int(row["step"]) for row in rows] == [100, 200, 300, 400]
+    walls = [float(row["wall_s"]) for row in rows]
+    assert walls == sorted(walls)  # the wall time goes on from the first stretch's
+    model_cls = HIRO if algo == "hiro" else __import__("stable_baselines3").TD3
+    resumed = model_cls.load(tmp_path / "checkpoints" / f"{name}.zip")
+    assert resumed.num_timesteps == 400
+    # without --resume the run starts again from step 0
+    path = learning.run(*args, 100, 100, 1, str(tmp_path), probe_trials=2)
+    with open(path) as f:
+        assert [int(row["step"]) for row in csv.DictReader(f)] == [100]
