@@ -19,7 +19,15 @@ Usage::
 
 It writes ``runs/<algo>_seed<k>.csv`` (one row per evaluation), ``models/<algo>_seed<k>.zip``,
 ``curves.csv`` (mean and standard error over seeds) and ``curves.png`` in ``--out``.
-``--plot-only`` redraws from existing CSVs. Besides the evaluation, each row of a HIRO run holds the
+``--plot-only`` redraws from existing CSVs. A run longer than one sitting can be split:
+``--checkpoint`` saves each run's model and replay buffers in ``checkpoints/`` at every evaluation,
+and the same command with ``--resume`` goes on from there (the rows after the checkpoint are
+dropped; the episode running at the checkpoint is cut short)::
+
+    python benchmarks/learning.py --env AntMaze-v0 --algos hiro --seeds 0 --steps 1000000 \\
+        --eval-freq 50000 --eval-episodes 5 --checkpoint --resume --out results/antmaze
+
+Besides the evaluation, each row of a HIRO run holds the
 low level's distance to its own subgoals over the training windows since the last evaluation, and
 the low level probed alone on fixed x, y subgoals (``low_level_probe``: ``--probe-trials`` moves in
 ``±--probe-fraction`` of the goal half-range, see :func:`sb3_hiro.diagnostics.low_level_probe`).
