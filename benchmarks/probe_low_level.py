@@ -9,13 +9,15 @@ the subgoal), for the saved model and for a freshly initialised one of the same 
 prints how often the trained high level asks for goals at the edge of the goal range
 (:func:`sb3_hiro.diagnostics.high_level_goal_saturation`). On the
 Point tasks ``--steer`` adds a hand-written low level that steers straight at its goal
-(:func:`sb3_hiro.diagnostics.point_steering_controller`): what is reachable in c steps.
+(:func:`sb3_hiro.diagnostics.point_steering_controller`): what is reachable in c steps, and
+``--clone N`` a fresh low level of the same networks fitted to that controller in N steps of
+behaviour cloning (:func:`sb3_hiro.diagnostics.clone_low_level`): what the networks can represent.
 
 Usage::
 
     python benchmarks/probe_low_level.py --model results/antmaze/models/hiro_seed0.zip --env AntMaze-v0
     python benchmarks/probe_low_level.py --model results/pointmaze/models/hiro_seed0.zip --env PointMaze-v0 \
-        --fraction 0.4 --steer
+        --fraction 0.4 --steer --clone 6000
     python benchmarks/probe_low_level.py --env AntMaze-v0 --goal-space xy --fraction 0.05   # untrained only
 """
 
@@ -27,7 +29,7 @@ import numpy as np
 
 import sb3_hiro  # noqa: F401  (registers the envs)
 from sb3_hiro import HIRO
-from sb3_hiro.diagnostics import high_level_goal_saturation, low_level_probe, point_steering_controller
+from sb3_hiro.diagnostics import clone_low_level, high_level_goal_saturation, low_level_probe, point_steering_controller
 
 
 def main() -> None:
@@ -39,7 +41,16 @@ def main() -> None:
     parser.add_argument("--fraction", type=float, default=0.2, help="x, y goals in ±fraction of the goal half-range")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--steer", action="store_true", help="also probe a hand-written Point low level (Point tasks only)")
+    parser.add_argument(
+        "--clone",
+        type=int,
+        default=0,
+        metavar="STEPS",
+        help="also probe a fresh low level behaviour-cloned from the steering controller in STEPS steps (Point tasks only)",
+    )
     args = parser.parse_args()
+    if args.clone < 0:
+        parser.error(f"--clone must be 0 (none) or a positive number of steps, got {args.clone}")
     if args.model is not None and args.goal_space is not None:
         parser.error("--goal-space is for the untrained models without --model; a saved model has its own")
 
@@ -59,6 +70,15 @@ def main() -> None:
         except ValueError as error:
             parser.error(f"--steer: {error}")
         models.append(("steering", steered))
+    if args.clone:
+        cloned = HIRO("MlpPolicy", args.env, buffer_size=1, high_buffer_size=1, seed=args.seed, **kwargs)
+        try:
+            controller = point_steering_controller(cloned)
+        except ValueError as error:
+            parser.error(f"--clone: {error}")
+        losses = clone_low_level(cloned, controller, args.env, steps=args.clone, seed=args.seed)
+        print(f"cloned    low level: behaviour-cloning loss {losses[0]:.3f} -> {losses[-1]:.3f} in {args.clone} steps")
+        models.append(("cloned", cloned))
     assert all(np.array_equal(model._goal_half_range, untrained._goal_half_range) for _, model in models)
     for name, model in models:
         ratios = low_level_probe(model, args.env, args.trials, args.fraction, args.seed)

@@ -9,7 +9,9 @@ left over the distance asked for is 1 where it did not get closer and 0 where it
 The high level's subgoals move with its own training, so the low level's distance to *them*
 (``rollout/subgoal_final_distance``) can stay flat while the low level learns; the probe's goals do
 not move. :func:`point_steering_controller` is the reference the Point tasks' probe is read against:
-a hand-written low level that steers straight at its goal.
+a hand-written low level that steers straight at its goal. :func:`clone_low_level` fits the low
+level's actor network to such a controller by regression: the probe of the clone tells what the
+network can represent, apart from how TD3 learns it.
 """
 
 from __future__ import annotations
@@ -110,6 +112,77 @@ def point_steering_controller(model: HIRO) -> Callable[[np.ndarray, bool], np.nd
         return (np.stack([speed, turn], axis=-1) / half).astype(np.float32)
 
     return actions
+
+
+def clone_low_level(
+    model: HIRO,
+    controller: Callable[[np.ndarray, bool], np.ndarray],
+    env_id: str,
+    steps: int = 5000,
+    samples: int = 20_000,
+    batch_size: int = 256,
+    learning_rate: float = 1e-3,
+    seed: int = 0,
+) -> list[float]:
+    """
+    Fit the low level's actor to a controller by behaviour cloning (mean squared error on the actions).
+
+    The inputs are low-level input rows of states visited under random actions (episodes of at
+    most 500 steps) with goals drawn as in the low level's pre-training, ``N(0, (0.5 * half_range)^2)``
+    per goal dim. The actor is trained in place, and its target copied from it; the critics are left
+    alone. With ``controller=point_steering_controller(model)`` the probe of the clone is what the
+    network can represent of steering.
+
+    :param model: a HIRO model with raw goals
+    :param controller: ``(low_obs, explore) -> actions scaled to [-1, 1]``, as ``point_steering_controller`` returns
+    :param env_id: the Gymnasium ID of its task
+    :param steps: Adam steps
+    :param samples: number of (state, goal) rows
+    :param batch_size: rows per step
+    :param learning_rate: Adam's learning rate
+    :param seed: seeds the env, its random actions, the goals and the batches
+    :return: the loss of every 100th step
+    """
+    import torch as th
+
+    if model.representation is not None:
+        raise ValueError(f"clone_low_level needs raw goals, got goal_representation={model.goal_representation!r}")
+    for name, value in (("steps", steps), ("samples", samples), ("batch_size", batch_size)):
+        if not (isinstance(value, (int, np.integer)) and value >= 1):
+            raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    if not learning_rate > 0:
+        raise ValueError(f"learning_rate must be positive, got {learning_rate!r}")
+    env = gym.make(env_id)
+    env.action_space.seed(seed)
+    rng = np.random.default_rng(seed)
+    states = []
+    obs, _ = env.reset(seed=seed)
+    for step in range(samples):
+        obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        states.append(obs.astype(np.float32))
+        if terminated or truncated or step % 500 == 499:
+            obs, _ = env.reset()
+    env.close()
+    goals = rng.normal(0.0, 0.5, (samples, len(model._goal_half_range))) * model._goal_half_range
+    rows = model.low_input(np.stack(states), goals.astype(np.float32))
+    inputs = th.as_tensor(rows, device=model.device)
+    targets = th.as_tensor(controller(rows, False), device=model.device)
+    actor = model.policy.actor
+    optimizer = th.optim.Adam(actor.parameters(), lr=learning_rate)
+    generator = th.Generator().manual_seed(seed)
+    losses = []
+    model.policy.set_training_mode(True)
+    for step in range(steps):
+        batch = th.randint(0, samples, (batch_size,), generator=generator).to(model.device)
+        loss = th.nn.functional.mse_loss(actor(inputs[batch]), targets[batch])
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        if step % 100 == 0:
+            losses.append(float(loss.detach()))
+    model.policy.set_training_mode(False)
+    model.policy.actor_target.load_state_dict(actor.state_dict())
+    return losses
 
 
 def high_level_goal_saturation(model: HIRO, env_id: str, episodes: int = 2, threshold: float = 0.9, seed: int = 0) -> float:

@@ -8,7 +8,12 @@ import torch as th
 
 import sb3_hiro_envs  # noqa: F401  (registers the envs)
 from sb3_hiro import HIRO
-from sb3_hiro.diagnostics import high_level_goal_saturation, low_level_probe, point_steering_controller
+from sb3_hiro.diagnostics import (
+    clone_low_level,
+    high_level_goal_saturation,
+    low_level_probe,
+    point_steering_controller,
+)
 
 
 def _point_model(**kwargs) -> HIRO:
@@ -74,3 +79,36 @@ def test_goal_saturation_counts_goals_at_the_edge_of_the_range(value: float, sha
 def test_goal_saturation_rejects_bad_arguments(kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         high_level_goal_saturation(_point_model(), "PointMaze-v0", **kwargs)
+
+
+def test_a_low_level_cloned_from_the_steering_controller_steers() -> None:
+    """Behaviour cloning fits the actor to the controller: the loss falls and the probe comes near the controller's."""
+    model = _point_model(policy_kwargs={"net_arch": [64, 64]})
+    state, torch_state = np.random.get_state(), th.get_rng_state()
+    losses = clone_low_level(model, point_steering_controller(model), "PointMaze-v0", steps=1500, samples=5000, seed=0)
+    assert losses[-1] < 0.3 * losses[0]
+    assert np.array_equal(state[1], np.random.get_state()[1]) and th.equal(torch_state, th.get_rng_state())
+    for actor, target in zip(model.policy.actor.parameters(), model.policy.actor_target.parameters(), strict=True):
+        assert th.equal(actor, target)
+    assert low_level_probe(model, "PointMaze-v0", trials=20, fraction=0.4, seed=0).mean() < 0.5
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"steps": 0}, "steps"),
+        ({"samples": -1}, "samples"),
+        ({"batch_size": 2.5}, "batch_size"),
+        ({"learning_rate": 0}, "learning_rate"),
+    ],
+)
+def test_cloning_rejects_bad_arguments(kwargs: dict, match: str) -> None:
+    model = _point_model()
+    with pytest.raises(ValueError, match=match):
+        clone_low_level(model, point_steering_controller(model), "PointMaze-v0", **kwargs)
+
+
+def test_cloning_refuses_a_learned_representation() -> None:
+    model = _point_model(goal_representation="learned")
+    with pytest.raises(ValueError, match="goal_representation='learned'"):
+        clone_low_level(model, lambda rows, explore: rows[:, :2], "PointMaze-v0")
