@@ -12,6 +12,9 @@ Point tasks ``--steer`` adds a hand-written low level that steers straight at it
 (:func:`sb3_hiro.diagnostics.point_steering_controller`): what is reachable in c steps, and
 ``--clone N`` a fresh low level of the same networks fitted to that controller in N steps of
 behaviour cloning (:func:`sb3_hiro.diagnostics.clone_low_level`): what the networks can represent.
+``--by-dims`` adds the low level's distance to its own subgoals, per group of goal dims, over
+deterministic evaluation episodes of the whole hierarchy (:func:`sb3_hiro.diagnostics.subgoal_distance_by_dims`;
+the Ant's 15 goal dims in x, y / z / orientation / joints).
 
 Usage::
 
@@ -19,6 +22,7 @@ Usage::
     python benchmarks/probe_low_level.py --model results/pointmaze/models/hiro_seed0.zip --env PointMaze-v0 \
         --fraction 0.4 --steer --clone 6000
     python benchmarks/probe_low_level.py --env AntMaze-v0 --goal-space xy --fraction 0.05   # untrained only
+    python benchmarks/probe_low_level.py --model results/antmaze/models/hiro_seed0.zip --env AntMaze-v0 --by-dims
 """
 
 from __future__ import annotations
@@ -29,7 +33,14 @@ import numpy as np
 
 import sb3_hiro  # noqa: F401  (registers the envs)
 from sb3_hiro import HIRO
-from sb3_hiro.diagnostics import clone_low_level, high_level_goal_saturation, low_level_probe, point_steering_controller
+from sb3_hiro.diagnostics import (
+    ANT_GOAL_GROUPS,
+    clone_low_level,
+    high_level_goal_saturation,
+    low_level_probe,
+    point_steering_controller,
+    subgoal_distance_by_dims,
+)
 
 
 def main() -> None:
@@ -47,6 +58,11 @@ def main() -> None:
         default=0,
         metavar="STEPS",
         help="also probe a fresh low level behaviour-cloned from the steering controller in STEPS steps (Point tasks only)",
+    )
+    parser.add_argument(
+        "--by-dims",
+        action="store_true",
+        help="also the distance to its own subgoals per group of goal dims, over 3 evaluation episodes",
     )
     args = parser.parse_args()
     if args.clone < 0:
@@ -87,6 +103,14 @@ def main() -> None:
             f"mean {ratios.mean():.2f} ± {ratios.std() / np.sqrt(len(ratios)):.2f} (median {np.median(ratios):.2f}, "
             f"{args.trials} trials)"
         )
+    if args.by_dims:
+        groups = ANT_GOAL_GROUPS if tuple(untrained.low_input.goal_indices) == tuple(range(15)) else None
+        for name, model in models:
+            by_dims = subgoal_distance_by_dims(model, args.env, groups, seed=args.seed)
+            print(
+                f"{name:9s} distance to its own subgoals left at a window's end / at its start: "
+                + ", ".join(f"{group} {ratio:.3f} (start {start:.2f})" for group, (ratio, start) in by_dims.items())
+            )
     if trained is not None:
         edge = high_level_goal_saturation(trained, args.env, seed=args.seed)
         print(f"trained   high level: share of goal dims at the edge of the range (|g| > 0.9 half-range): {edge:.2f}")

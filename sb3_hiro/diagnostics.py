@@ -8,7 +8,8 @@ deterministically for c steps, the goal carried by the goal transition h (eq. (1
 left over the distance asked for is 1 where it did not get closer and 0 where it reached the subgoal.
 The high level's subgoals move with its own training, so the low level's distance to *them*
 (``rollout/subgoal_final_distance``) can stay flat while the low level learns; the probe's goals do
-not move. :func:`point_steering_controller` is the reference the Point tasks' probe is read against:
+not move; :func:`subgoal_distance_by_dims` splits the distance to its own subgoals by groups of goal
+dims. :func:`point_steering_controller` is the reference the Point tasks' probe is read against:
 a hand-written low level that steers straight at its goal. :func:`clone_low_level` fits the low
 level's actor network to such a controller by regression: the probe of the clone tells what the
 network can represent, apart from how TD3 learns it.
@@ -183,6 +184,76 @@ def clone_low_level(
     model.policy.set_training_mode(False)
     model.policy.actor_target.load_state_dict(actor.state_dict())
     return losses
+
+
+#: the groups of the Ant's 15 goal dims (``goal_space="full"``: qpos[:15])
+ANT_GOAL_GROUPS: dict[str, tuple[int, ...]] = {
+    "x, y": (0, 1),
+    "z": (2,),
+    "orientation": (3, 4, 5, 6),
+    "joints": tuple(range(7, 15)),
+}
+
+
+def subgoal_distance_by_dims(
+    model: HIRO,
+    env_id: str,
+    groups: dict[str, tuple[int, ...]] | None = None,
+    episodes: int = 3,
+    deterministic: bool = True,
+    seed: int = 0,
+) -> dict[str, tuple[float, float]]:
+    """
+    The low level's distance to its own subgoals at the end of each window, per group of goal dims.
+
+    Runs the whole hierarchy on evaluation episodes (``evaluate=True``), as ``predict`` does, and
+    at every new goal compares the subgoal of the window that just ended with the state it reached:
+    per group, the mean distance left at the window's end over the mean distance at its start (1:
+    no closer; the same measure as ``rollout/subgoal_distance_ratio``, which pools all goal dims).
+    Where one group dominates the distance (x, y on the Ant), the others show what the low level
+    reaches of the rest of its goal.
+
+    :param model: a HIRO model with raw goals
+    :param env_id: the Gymnasium ID of its task
+    :param groups: names and indices into the goal dims; None: all goal dims as one group
+    :param episodes: number of episodes
+    :param deterministic: both levels without exploration noise (False: with the training noise)
+    :param seed: seeds the episodes
+    :return: per group, ``(distance left / distance at the start, mean distance at the start)``
+    """
+    if model.representation is not None:
+        raise ValueError(f"subgoal_distance_by_dims needs raw goals, got goal_representation={model.goal_representation!r}")
+    if episodes < 1:
+        raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
+    goal_dim = len(model._goal_half_range)
+    groups = {"all": tuple(range(goal_dim))} if groups is None else groups
+    for name, indices in groups.items():
+        if len(indices) == 0 or not all(0 <= int(i) < goal_dim for i in indices):
+            raise ValueError(f"groups[{name!r}] must be indices into the {goal_dim} goal dims, got {indices!r}")
+    starts: dict[str, list[float]] = {name: [] for name in groups}
+    ends: dict[str, list[float]] = {name: [] for name in groups}
+    env = gym.make(env_id, evaluate=True)
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=seed + episode)
+        state, start, done, window = None, True, False, None
+        while not done:
+            action, state = model.predict(obs, state=state, episode_start=np.array([start]), deterministic=deterministic)
+            subgoals, steps = state
+            if steps[0] == 1:  # a new goal: the previous window ended at this obs
+                reached = model.low_input.goal_dims(obs.astype(np.float32))
+                if window is not None:
+                    subgoal, start_state = window
+                    for name, indices in groups.items():
+                        index = list(indices)
+                        starts[name].append(float(np.linalg.norm((subgoal - start_state)[index])))
+                        ends[name].append(float(np.linalg.norm((subgoal - reached)[index])))
+                window = (subgoals[0].copy(), reached)
+            obs, _, terminated, truncated, _ = env.step(action)
+            start, done = False, terminated or truncated
+    env.close()
+    return {
+        name: (float(np.mean(ends[name]) / max(np.mean(starts[name]), 1e-8)), float(np.mean(starts[name]))) for name in groups
+    }
 
 
 def high_level_goal_saturation(model: HIRO, env_id: str, episodes: int = 2, threshold: float = 0.9, seed: int = 0) -> float:

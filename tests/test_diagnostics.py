@@ -9,10 +9,12 @@ import torch as th
 import sb3_hiro_envs  # noqa: F401  (registers the envs)
 from sb3_hiro import HIRO
 from sb3_hiro.diagnostics import (
+    ANT_GOAL_GROUPS,
     clone_low_level,
     high_level_goal_saturation,
     low_level_probe,
     point_steering_controller,
+    subgoal_distance_by_dims,
 )
 
 
@@ -112,3 +114,41 @@ def test_cloning_refuses_a_learned_representation() -> None:
     model = _point_model(goal_representation="learned")
     with pytest.raises(ValueError, match="goal_representation='learned'"):
         clone_low_level(model, lambda rows, explore: rows[:, :2], "PointMaze-v0")
+
+
+class _BackAndForth(_ConstantGoal):
+    """Goals of ±value of the range, the sign flipped at every decision: the point stays clear of the walls."""
+
+    def forward(self, obs: th.Tensor) -> th.Tensor:
+        self.value = -self.value
+        return super().forward(obs)
+
+
+def test_subgoal_distance_by_dims_sees_a_steering_low_level_close_its_subgoals() -> None:
+    """Goals of 0.3 of the range: the steering controller closes most of each, an untrained low level none."""
+    model = _point_model()
+    model.high_policy.actor = _BackAndForth(0.3, 2)
+    groups = {"x": (0,), "x, y": (0, 1)}
+    untrained = subgoal_distance_by_dims(model, "PointMaze-v0", groups, episodes=1)
+    model._low_level_actions = point_steering_controller(model)
+    steered = subgoal_distance_by_dims(model, "PointMaze-v0", groups, episodes=1)
+    assert set(steered) == set(groups)
+    assert steered["x, y"][1] == pytest.approx(untrained["x, y"][1]) == pytest.approx(0.3 * 5 * np.sqrt(2), rel=1e-3)
+    assert untrained["x, y"][0] > 0.9
+    assert steered["x, y"][0] < 0.5
+    assert list(subgoal_distance_by_dims(model, "PointMaze-v0", episodes=1)) == ["all"]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [({"episodes": 0}, "episodes"), ({"groups": {"z": (2,)}}, "groups\\['z'\\]"), ({"groups": {"none": ()}}, "none")],
+)
+def test_subgoal_distance_by_dims_rejects_bad_arguments(kwargs: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        subgoal_distance_by_dims(_point_model(), "PointMaze-v0", **kwargs)
+
+
+def test_ant_goal_groups_cover_the_full_goal_once() -> None:
+    model = HIRO("MlpPolicy", "AntMaze-v0", goal_space="full", buffer_size=100, high_buffer_size=100)
+    indices = sorted(i for group in ANT_GOAL_GROUPS.values() for i in group)
+    assert indices == list(range(len(model._goal_half_range))) == list(range(15))
