@@ -180,8 +180,11 @@ def run(
             policy_kwargs=params.get("policy_kwargs"),
             seed=seed,
         )
+        settings = ("learning_rate", "buffer_size", "learning_starts", "batch_size", "tau", "gamma", "policy_kwargs")
     else:
-        model = HIRO("MlpPolicy", env, seed=seed, **{**params, **ALGOS[algo], **(overrides or {})})
+        kwargs = {**params, **ALGOS[algo], **(overrides or {})}
+        model = HIRO("MlpPolicy", env, seed=seed, **kwargs)
+        settings = tuple(kwargs)
     name = f"{algo}{tag}"
 
     path = Path(out) / "runs" / f"{name}_seed{seed}.csv"
@@ -191,10 +194,19 @@ def run(
     resumed_rows: list[dict[str, str]] = []
     resumed = resume and saved.exists() and saved_buffer.exists()
     if resumed:
-        model = type(model).load(saved, env=env)
+        loaded = type(model).load(saved, env=env)
+        changed = [key for key in settings if not _same_setting(getattr(model, key, None), getattr(loaded, key, None))]
+        if changed:
+            raise ValueError(
+                f"--resume: the checkpoint {saved} was trained with other settings than this command asks for: "
+                + "; ".join(f"{key}={getattr(loaded, key, None)!r}, asked {getattr(model, key, None)!r}" for key in changed)
+                + ". Give the command the checkpoint's settings, or another --out or --tag to start afresh"
+            )
+        model = loaded
         model.load_replay_buffer(saved_buffer)
-        with open(path, newline="") as f:
-            resumed_rows = [row for row in csv.DictReader(f) if int(row["step"]) <= model.num_timesteps]
+        if path.exists():
+            with open(path, newline="") as f:
+                resumed_rows = [row for row in csv.DictReader(f) if int(row["step"]) <= model.num_timesteps]
         print(f"{name} seed {seed}: resumed from {saved} at step {model.num_timesteps}", flush=True)
     fields = [
         "algo",
@@ -249,6 +261,19 @@ def run(
         model.learn(steps - model.num_timesteps, callback=callback, log_interval=None, reset_num_timesteps=not resumed)
     model.save(Path(out) / "models" / f"{name}_seed{seed}")
     return str(path)
+
+
+def _same_setting(first: Any, second: Any) -> bool:
+    """Whether two values of a model's setting agree (arrays element-wise; values other than plain ones are not compared)."""
+    plain = (bool, int, float, str, tuple, list, dict, np.ndarray, np.generic, type(None))
+    if not (isinstance(first, plain) and isinstance(second, plain)):
+        return True
+    if isinstance(first, (np.ndarray, np.generic, list, tuple)) or isinstance(second, (np.ndarray, np.generic, list, tuple)):
+        try:
+            return bool(np.array_equal(np.asarray(first, dtype=object), np.asarray(second, dtype=object)))
+        except ValueError:
+            return False
+    return bool(first == second)
 
 
 #: the columns of ``runs/*.csv`` that ``curves.csv`` averages over seeds
@@ -351,7 +376,8 @@ def main() -> None:
     parser.add_argument(
         "--resume",
         action="store_true",
-        help="continue each run from its checkpoint where it has one (the rows after it are dropped)",
+        help="continue each run from its checkpoint where it has one (the rows after it are dropped; refused if the "
+        "checkpoint was trained with other settings)",
     )
     parser.add_argument("--plot-only", action="store_true")
     args = parser.parse_args()

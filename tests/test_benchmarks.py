@@ -102,3 +102,25 @@ def test_a_checkpointed_run_resumes_where_it_stopped(learning: ModuleType, tmp_p
     path = learning.run(*args, 100, 100, 1, str(tmp_path), probe_trials=2)
     with open(path) as f:
         assert [int(row["step"]) for row in csv.DictReader(f)] == [100]
+
+
+def test_resume_refuses_a_checkpoint_of_other_settings(learning: ModuleType, tmp_path: Path) -> None:
+    """A checkpoint trained with other settings is not silently resumed under this command's name; it is left as it was."""
+    args = ("hiro", "PointMaze-v0", 0)
+    learning.run(*args, 100, 100, 1, str(tmp_path), {"tau": 0.01}, "_x", probe_trials=0, checkpoint=True)
+    saved = tmp_path / "checkpoints" / "hiro_x_seed0.zip"
+    before = saved.read_bytes()
+    with pytest.raises(ValueError, match=r"tau=0\.01, asked 0\.02"):
+        learning.run(*args, 200, 100, 1, str(tmp_path), {"tau": 0.02}, "_x", probe_trials=0, checkpoint=True, resume=True)
+    assert saved.read_bytes() == before
+    # the same settings resume
+    path = learning.run(*args, 200, 100, 1, str(tmp_path), {"tau": 0.01}, "_x", probe_trials=0, checkpoint=True, resume=True)
+    assert Path(path).read_text().count("\n") == 3  # header, 100, 200
+
+
+def test_same_setting_compares_arrays_and_plain_values(learning: ModuleType) -> None:
+    assert learning._same_setting([0.3, 0.075], np.array([0.3, 0.075]))
+    assert not learning._same_setting([0.3, 0.075], np.array([0.3, 0.07]))
+    assert not learning._same_setting({"net_arch": [64, 64]}, {"net_arch": [300, 300]})
+    assert learning._same_setting(None, None) and not learning._same_setting("fun", None)
+    assert learning._same_setting(object(), object())  # not a plain value: not compared
