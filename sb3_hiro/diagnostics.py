@@ -208,8 +208,9 @@ def subgoal_distance_by_dims(
 
     Runs the whole hierarchy on evaluation episodes (``evaluate=True``), as ``predict`` does, and
     at every new goal compares the subgoal of the window that just ended with the state it reached:
-    per group, the mean distance left at the window's end over the mean distance at its start (1:
-    no closer; the same measure as ``rollout/subgoal_distance_ratio``, which pools all goal dims).
+    per group, the mean distance left at the windows' ends over the mean distance at their starts (1:
+    no closer; ``rollout/subgoal_distance_ratio`` measures the same over all goal dims together, as
+    the mean of each window's ratio).
     Where one group dominates the distance (x, y on the Ant), the others show what the low level
     reaches of the rest of its goal.
 
