@@ -20,9 +20,10 @@ Usage::
 It writes ``runs/<algo>_seed<k>.csv`` (one row per evaluation), ``models/<algo>_seed<k>.zip``,
 ``curves.csv`` (mean and standard error over seeds) and ``curves.png`` in ``--out``.
 ``--plot-only`` redraws from existing CSVs. A run longer than one sitting can be split:
-``--checkpoint`` saves each run's model and replay buffers in ``checkpoints/`` at every evaluation,
-and the same command with ``--resume`` goes on from there (the rows after the checkpoint are
-dropped; the episode running at the checkpoint is cut short)::
+``--checkpoint`` saves each run's model and replay buffers in ``checkpoints/`` at every evaluation
+(and keeps the model of each evaluation, ``<algo>_seed<k>_step<N>.zip``), and the same command
+with ``--resume`` goes on from there (the rows after the checkpoint are dropped; the episode
+running at the checkpoint is cut short)::
 
     python benchmarks/learning.py --env AntMaze-v0 --algos hiro --seeds 0 --steps 1000000 \\
         --eval-freq 50000 --eval-episodes 5 --checkpoint --resume --out results/antmaze
@@ -38,6 +39,7 @@ from __future__ import annotations
 import argparse
 import csv
 import os
+import shutil
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -146,6 +148,8 @@ def run(
         (HIRO with raw goals only; 0: no probe)
     :param probe_fraction: the probe's x, y subgoals, in ``±probe_fraction`` of the goal half-range
     :param checkpoint: at every evaluation, save the model and its replay buffers in ``<out>/checkpoints``
+        (``<row>_seed<k>.zip`` and ``<row>_seed<k>_replay_buffer.pkl``, the latest only), and keep a copy of
+        the model of every evaluation (``<row>_seed<k>_step<N>.zip``)
     :param resume: continue from the run's checkpoint when there is one (its CSV rows up to the checkpoint
         are kept; the episode running at the checkpoint is cut short, as after any ``load``)
     """
@@ -251,6 +255,8 @@ def run(
                 model.save_replay_buffer(saved_buffer.with_suffix(".tmp.pkl"))
                 os.replace(saved.with_suffix(".tmp.zip"), saved)
                 os.replace(saved_buffer.with_suffix(".tmp.pkl"), saved_buffer)
+                # the model of every evaluation is kept too (not its buffers), for diagnostics after the run
+                shutil.copyfile(saved, saved.with_name(f"{name}_seed{seed}_step{step}.zip"))
 
     with open(path, "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=fields)
@@ -371,7 +377,8 @@ def main() -> None:
     parser.add_argument(
         "--checkpoint",
         action="store_true",
-        help="save each run's model and replay buffers in <out>/checkpoints at every evaluation",
+        help="save each run's model and replay buffers in <out>/checkpoints at every evaluation, and keep the model of "
+        "each evaluation there as <row>_seed<k>_step<N>.zip",
     )
     parser.add_argument(
         "--resume",

@@ -86,6 +86,8 @@ def test_a_checkpointed_run_resumes_where_it_stopped(learning: ModuleType, tmp_p
     assert (tmp_path / "checkpoints" / f"{name}.zip").exists()
     assert (tmp_path / "checkpoints" / f"{name}_replay_buffer.pkl").exists()
     assert not list((tmp_path / "checkpoints").glob("*.tmp.*"))
+    kept = sorted(path.name for path in (tmp_path / "checkpoints").glob(f"{name}_step*.zip"))
+    assert kept == [f"{name}_step100.zip", f"{name}_step200.zip"]
     # a row written after the checkpoint (as by a run stopped between the two) is dropped on resume
     with open(tmp_path / "runs" / f"{name}.csv", "a") as f:
         f.write(f"{algo},0,250,0,0,0,0,0,0,1\n")
