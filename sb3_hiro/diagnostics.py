@@ -128,8 +128,8 @@ def clone_low_level(
     """
     Fit the low level's actor to a controller by behaviour cloning (mean squared error on the actions).
 
-    The inputs are low-level input rows of states visited under random actions (episodes of at
-    most 500 steps) with goals drawn as in the low level's pre-training, ``N(0, (0.5 * half_range)^2)``
+    The inputs are low-level input rows of states visited under random actions (the env's own
+    episodes) with goals drawn as in the low level's pre-training, ``N(0, (0.5 * half_range)^2)``
     per goal dim. The actor is trained in place, and its target copied from it; the critics are left
     alone. With ``controller=point_steering_controller(model)`` the probe of the clone is what the
     network can represent of steering.
@@ -146,22 +146,22 @@ def clone_low_level(
     """
     import torch as th
 
+    from sb3_hiro.hiro import _positive
+
     if model.representation is not None:
         raise ValueError(f"clone_low_level needs raw goals, got goal_representation={model.goal_representation!r}")
     for name, value in (("steps", steps), ("samples", samples), ("batch_size", batch_size)):
-        if not (isinstance(value, (int, np.integer)) and value >= 1):
-            raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    if not learning_rate > 0:
-        raise ValueError(f"learning_rate must be positive, got {learning_rate!r}")
+        _positive(name, value, integer=True)
+    _positive("learning_rate", learning_rate)
     env = gym.make(env_id)
     env.action_space.seed(seed)
     rng = np.random.default_rng(seed)
     states = []
     obs, _ = env.reset(seed=seed)
-    for step in range(samples):
+    for _ in range(samples):
         obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
         states.append(obs.astype(np.float32))
-        if terminated or truncated or step % 500 == 499:
+        if terminated or truncated:
             obs, _ = env.reset()
     env.close()
     goals = rng.normal(0.0, 0.5, (samples, len(model._goal_half_range))) * model._goal_half_range
