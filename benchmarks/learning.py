@@ -18,7 +18,9 @@ Usage::
     python benchmarks/learning.py --algos hiro --set high_actor_learning_rate=1e-4 --tag _hlr1e-4
 
 It writes ``runs/<algo>_seed<k>.csv`` (one row per evaluation), ``models/<algo>_seed<k>.zip``,
-``curves.csv`` (mean and standard error over seeds) and ``curves.png`` in ``--out``.
+``curves.csv`` (mean and standard error over seeds), ``curves.png``, ``best/<algo>_seed<k>.csv`` (the model of
+the run's best evaluation re-evaluated on ``--best-episodes`` fresh episodes) and ``summary.csv`` (one row per
+algorithm: the final evaluation, seeds successful at some evaluation, the best evaluation) in ``--out``.
 ``--plot-only`` redraws from existing CSVs. A run longer than one sitting can be split:
 ``--checkpoint`` saves each run's model and replay buffers in ``checkpoints/`` at every evaluation
 (and keeps the model of each evaluation, ``<algo>_seed<k>_step<N>.zip``), and the same command
@@ -82,27 +84,38 @@ def hiro_hyperparams(env_id: str) -> dict[str, Any]:
     return entry
 
 
-def evaluate(model: Any, env_id: str, n_episodes: int, seed: int) -> dict[str, float]:
-    """The paper's protocol: deterministic, evaluation target, success at the final step."""
+def evaluate(model: Any, env_id: str, n_episodes: int, seed: int, first_episode: int = 0) -> dict[str, float]:
+    """
+    The paper's protocol: deterministic, evaluation target, success at the final step.
+
+    Also reports the any-step success (the target reached at some step of the episode, what HRAC and
+    HIGL report; laxer than the paper's) and the mean final distance to the target.
+
+    :param first_episode: index of the first episode; episode ``k`` is reset with seed
+        ``10_000 * (seed + 1) + k``, so other indices give fresh episodes
+    """
     import gymnasium as gym
 
     env = gym.make(env_id, evaluate=True)
-    successes, distances, returns = [], [], []
-    for episode in range(n_episodes):
+    successes, any_successes, distances, returns = [], [], [], []
+    for episode in range(first_episode, first_episode + n_episodes):
         obs, _ = env.reset(seed=10_000 * (seed + 1) + episode)
-        state, start, done, total = None, True, False, 0.0
+        state, start, done, total, reached = None, True, False, 0.0, False
         info: dict[str, Any] = {}
         while not done:
             action, state = model.predict(obs, state=state, episode_start=np.array([start]), deterministic=True)
             obs, reward, terminated, truncated, info = env.step(action)
             total += float(reward)
+            reached = reached or bool(info.get("is_success", False))
             start, done = False, terminated or truncated
         successes.append(float(info.get("is_success", 0.0)))
+        any_successes.append(float(reached))
         distances.append(float(info.get("distance", np.nan)))
         returns.append(total)
     env.close()
     return {
         "success_rate": float(np.mean(successes)),
+        "any_step_success_rate": float(np.mean(any_successes)),
         "final_distance": float(np.mean(distances)),
         "episode_return": float(np.mean(returns)),
     }
@@ -138,6 +151,7 @@ def run(
     probe_fraction: float = 0.2,
     checkpoint: bool = False,
     resume: bool = False,
+    best_episodes: int = 50,
 ) -> str:
     """
     One seed of one algorithm; returns the path of its CSV.
@@ -152,6 +166,10 @@ def run(
         the model of every evaluation (``<row>_seed<k>_step<N>.zip``)
     :param resume: continue from the run's checkpoint when there is one (its CSV rows up to the checkpoint
         are kept; the episode running at the checkpoint is cut short, as after any ``load``)
+    :param best_episodes: the model of the run's best evaluation (highest final-step success, then
+        smallest final distance; the earliest of equals) is kept as ``models/<row>_seed<k>_best.zip``
+        and re-evaluated at the end on this many fresh episodes, into ``best/<row>_seed<k>.csv``
+        (the paper's Table 1 reports the best policy of a run); 0: neither
     """
     if algo == "td3" and overrides:
         raise ValueError("--set applies to HIRO's rows only; run td3 in a command of its own")
@@ -217,6 +235,7 @@ def run(
         "seed",
         "step",
         "success_rate",
+        "any_step_success_rate",
         "final_distance",
         "episode_return",
         "subgoal_final_distance",
@@ -226,6 +245,13 @@ def run(
     ]
     # wall time of the run, the stretches before a resume included
     start = time.time() - (float(resumed_rows[-1]["wall_s"]) if resumed_rows else 0.0)
+    best_model = Path(out) / "models" / f"{name}_seed{seed}_best.zip"
+    best: dict[str, Any] = {"score": None, "row": None}
+    if resumed_rows and best_model.exists():
+        for old in resumed_rows:
+            score = _score(old)
+            if best["score"] is None or score > best["score"]:
+                best.update(score=score, row=old)
 
     class Evaluate(BaseCallback):
         def _on_step(self) -> bool:
@@ -245,6 +271,11 @@ def run(
             if algo != "td3" and probe_trials > 0 and model.representation is None:
                 row["low_level_probe"] = float(np.mean(low_level_probe(model, env_id, probe_trials, probe_fraction, seed)))
             row["wall_s"] = round(time.time() - start, 1)
+            score = _score(row)
+            if best_episodes > 0 and (best["score"] is None or score > best["score"]):
+                best.update(score=score, row=dict(row))
+                best_model.parent.mkdir(parents=True, exist_ok=True)
+                model.save(best_model)
             with open(path, "a", newline="") as f:
                 csv.DictWriter(f, fieldnames=fields).writerow(row)
             print(f"{name} seed {seed} step {step}: {row}", flush=True)
@@ -266,7 +297,53 @@ def run(
     if steps > model.num_timesteps:
         model.learn(steps - model.num_timesteps, callback=callback, log_interval=None, reset_num_timesteps=not resumed)
     model.save(Path(out) / "models" / f"{name}_seed{seed}")
+    if best_episodes > 0 and best["row"] is not None:
+        write_best(type(model).load(best_model), env_id, best["row"], best_episodes, seed, Path(out) / "best" / f"{name}_seed{seed}.csv")
     return str(path)
+
+
+def _score(row: dict[str, Any]) -> tuple[float, float]:
+    """How an evaluation ranks for the run's best: final-step success, then a smaller final distance."""
+    distance = float(row.get("final_distance") or "nan")
+    return float(row["success_rate"]), -distance if np.isfinite(distance) else -np.inf
+
+
+#: the columns of ``best/*.csv``
+BEST_FIELDS = (
+    "algo",
+    "seed",
+    "best_step",
+    "best_success_rate",
+    "reeval_episodes",
+    "reeval_success_rate",
+    "reeval_any_step_success_rate",
+    "reeval_final_distance",
+)
+
+#: the first episode index of the best model's re-evaluation: none of the evaluations' episodes
+FRESH_EPISODES = 100_000
+
+
+def write_best(model: Any, env_id: str, row: dict[str, Any], n_episodes: int, seed: int, path: Path) -> dict[str, Any]:
+    """Re-evaluate the model of the run's best evaluation on ``n_episodes`` fresh episodes; one CSV row."""
+    result = evaluate(model, env_id, n_episodes, seed, first_episode=FRESH_EPISODES)
+    best_row = {
+        "algo": row["algo"],
+        "seed": row["seed"],
+        "best_step": row["step"],
+        "best_success_rate": row["success_rate"],
+        "reeval_episodes": n_episodes,
+        "reeval_success_rate": result["success_rate"],
+        "reeval_any_step_success_rate": result["any_step_success_rate"],
+        "reeval_final_distance": result["final_distance"],
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=BEST_FIELDS)
+        writer.writeheader()
+        writer.writerow(best_row)
+    print(f"{row['algo']} seed {seed} best (step {row['step']}), re-evaluated: {best_row}", flush=True)
+    return best_row
 
 
 def _same_setting(first: Any, second: Any) -> bool:
@@ -283,7 +360,7 @@ def _same_setting(first: Any, second: Any) -> bool:
 
 
 #: the columns of ``runs/*.csv`` that ``curves.csv`` averages over seeds
-METRICS = ("success_rate", "final_distance", "subgoal_final_distance", "subgoal_distance_ratio", "low_level_probe")
+METRICS = ("success_rate", "any_step_success_rate", "final_distance", "subgoal_final_distance", "subgoal_distance_ratio", "low_level_probe")
 
 
 def aggregate(out: str) -> list[dict[str, Any]]:
@@ -306,6 +383,60 @@ def aggregate(out: str) -> list[dict[str, Any]]:
         writer.writeheader()
         writer.writerows(curves)
     return curves
+
+
+def summarize(out: str) -> list[dict[str, Any]]:
+    """
+    One row per algorithm over its seeds, into ``summary.csv``: the final evaluation (the headline
+    numbers), how many seeds succeeded at any evaluation, and the best evaluation's model
+    re-evaluated on fresh episodes (``best/*.csv``; empty where a run has none).
+    """
+    runs: dict[str, list[list[dict[str, str]]]] = {}
+    for path in sorted((Path(out) / "runs").glob("*.csv")):
+        with open(path) as f:
+            rows = list(csv.DictReader(f))
+        if rows:
+            runs.setdefault(rows[0]["algo"], []).append(rows)
+    bests: dict[str, list[dict[str, str]]] = {}
+    for path in sorted((Path(out) / "best").glob("*.csv")):
+        with open(path) as f:
+            for row in csv.DictReader(f):
+                bests.setdefault(row["algo"], []).append(row)
+
+    def mean_se(values: list[float]) -> tuple[float, float]:
+        array = np.asarray(values, dtype=float)
+        if array.size == 0:
+            return float("nan"), float("nan")
+        return float(array.mean()), float(array.std() / np.sqrt(array.size))
+
+    summary = []
+    for algo, seeds in runs.items():
+        last = [rows[-1] for rows in seeds]
+        entry: dict[str, Any] = {
+            "algo": algo,
+            "n_seeds": len(seeds),
+            "final_step": min(int(row["step"]) for row in last),
+            "seeds_ever_successful": sum(any(float(r["success_rate"]) > 0 for r in rows) for rows in seeds),
+        }
+        for key in ("success_rate", "any_step_success_rate", "final_distance"):
+            entry[f"final_{key}_mean"], entry[f"final_{key}_se"] = mean_se(
+                [float(row.get(key) or "nan") for row in last]
+            )
+        best = bests.get(algo, [])
+        entry["best_n_seeds"] = len(best)
+        entry["best_success_rate_mean"], entry["best_success_rate_se"] = mean_se(
+            [float(row["best_success_rate"]) for row in best]
+        )
+        entry["best_reeval_success_rate_mean"], entry["best_reeval_success_rate_se"] = mean_se(
+            [float(row["reeval_success_rate"]) for row in best]
+        )
+        summary.append(entry)
+    if summary:
+        with open(Path(out) / "summary.csv", "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(summary[0]))
+            writer.writeheader()
+            writer.writerows(summary)
+    return summary
 
 
 def plot(curves: list[dict[str, Any]], out: str, title: str) -> None:
@@ -386,6 +517,13 @@ def main() -> None:
         help="continue each run from its checkpoint where it has one (the rows after it are dropped; refused if the "
         "checkpoint was trained with other settings)",
     )
+    parser.add_argument(
+        "--best-episodes",
+        type=int,
+        default=50,
+        help="fresh episodes on which the model of each run's best evaluation is re-evaluated at its end (the paper: "
+        "50); 0: no best model",
+    )
     parser.add_argument("--plot-only", action="store_true")
     args = parser.parse_args()
     try:
@@ -396,6 +534,8 @@ def main() -> None:
         parser.error("--set changes the settings, so give the rows a --tag to tell them apart")
     if overrides and "td3" in args.algos:
         parser.error("--set applies to HIRO's rows only; run td3 in a command of its own")
+    if args.best_episodes < 0:
+        parser.error(f"--best-episodes must be 0 (no best model) or a positive number of episodes, got {args.best_episodes}")
     if args.probe_trials < 0:
         parser.error(f"--probe-trials must be 0 (no probe) or a positive number of trials, got {args.probe_trials}")
     if not 0.0 < args.probe_fraction <= 1.0:
@@ -420,6 +560,7 @@ def main() -> None:
                     args.probe_fraction,
                     args.checkpoint,
                     args.resume,
+                    args.best_episodes,
                 )
                 for algo, seed in jobs
             ]
@@ -427,11 +568,14 @@ def main() -> None:
                 print("done:", future.result(), flush=True)
     curves = aggregate(args.out)
     plot(curves, args.out, f"{args.env}: mean ± standard error over seeds")
-    for algo in dict.fromkeys(c["algo"] for c in curves):
-        last = [c for c in curves if c["algo"] == algo][-1]
+    for entry in summarize(args.out):
         print(
-            f"{algo}: step {last['step']}, success {last['success_rate_mean']:.2f} ± {last['success_rate_se']:.2f}, "
-            f"final distance {last['final_distance_mean']:.2f} ({last['n_seeds']} seeds)"
+            f"{entry['algo']}: step {entry['final_step']}, final success {entry['final_success_rate_mean']:.2f} "
+            f"± {entry['final_success_rate_se']:.2f} (any step {entry['final_any_step_success_rate_mean']:.2f}), "
+            f"final distance {entry['final_final_distance_mean']:.2f}, successful at some evaluation: "
+            f"{entry['seeds_ever_successful']} of {entry['n_seeds']} seeds, best evaluation re-evaluated: "
+            f"{entry['best_reeval_success_rate_mean']:.2f} ± {entry['best_reeval_success_rate_se']:.2f} "
+            f"({entry['best_n_seeds']} seeds)"
         )
 
 

@@ -163,6 +163,11 @@ class HIRO(OffPolicyAlgorithm):
     :param representation_kwargs: ``phi``'s ``net_arch`` (default [300, 300]), ``activation_fn`` (ReLU),
         ``learning_rate`` (1e-4, constant) and ``optimizer_kwargs`` (fused Adam); ``"learned"`` only
     :param critic_loss: ``"huber"`` (the release, delta 1) or ``"mse"`` (SB3's TD3)
+    :param critic_weight_decay: L2 weight decay of both levels' critic optimizers (Adam's
+        ``weight_decay``; the actors have none). 0: the release; 1e-4: HRAC's PyTorch HIRO
+    :param handle_timeout_termination: treat an episode cut by the time limit as not terminal, so both
+        levels bootstrap from its last state (the release, SB3's default). ``False`` treats it as a
+        terminal state, as HRAC's PyTorch HIRO does
     :param overlap_high_level: run the high level's correction and updates on a background thread,
         overlapped with the next env steps and low-level updates (a second CPU core, or the GPU's
         queue, does the work). They use the same sampled windows and the same low-level actor as the
@@ -236,6 +241,8 @@ class HIRO(OffPolicyAlgorithm):
         representation_dim: int | None = None,
         representation_kwargs: dict[str, Any] | None = None,
         critic_loss: str = "huber",
+        critic_weight_decay: float = 0.0,
+        handle_timeout_termination: bool = True,
         overlap_high_level: bool = True,
         action_noise: ActionNoise | None = None,
         replay_buffer_class: type[ReplayBuffer] | None = None,
@@ -306,6 +313,8 @@ class HIRO(OffPolicyAlgorithm):
         self.representation_dim = representation_dim
         self.representation_kwargs = representation_kwargs
         self.critic_loss = critic_loss
+        self.critic_weight_decay = critic_weight_decay
+        self.handle_timeout_termination = handle_timeout_termination
         self.overlap_high_level = overlap_high_level
         self.high_policy_kwargs = high_policy_kwargs
         self._n_high_updates = 0
@@ -339,6 +348,14 @@ class HIRO(OffPolicyAlgorithm):
             raise ValueError(f"Unknown correction={self.correction!r}; allowed values are {list(CORRECTIONS)}")
         if self.critic_loss not in CRITIC_LOSSES:
             raise ValueError(f"Unknown critic_loss={self.critic_loss!r}; allowed values are {list(CRITIC_LOSSES)}")
+        if isinstance(self.critic_weight_decay, bool) or not (
+            isinstance(self.critic_weight_decay, (int, float, np.floating, np.integer)) and self.critic_weight_decay >= 0
+        ):
+            raise ValueError(f"`critic_weight_decay` must be a float >= 0, got {self.critic_weight_decay!r}")
+        if not isinstance(self.handle_timeout_termination, (bool, np.bool_)):
+            raise ValueError(
+                f"`handle_timeout_termination` must be True or False, got {self.handle_timeout_termination!r}"
+            )
         if self.n_correction_samples < 0:
             raise ValueError(f"`n_correction_samples` must be >= 0, got {self.n_correction_samples}")
         if self.intrinsic_reward not in INTRINSIC_REWARDS:
@@ -459,6 +476,9 @@ class HIRO(OffPolicyAlgorithm):
             (self.high_policy.critic.optimizer, FloatSchedule(high_lr)),
             (self.high_policy.actor.optimizer, FloatSchedule(high_actor_lr)),
         ]
+        for critic in (self.policy.critic, self.high_policy.critic):
+            for group in critic.optimizer.param_groups:
+                group["weight_decay"] = float(self.critic_weight_decay)
         if self.representation is not None:
             assert self.representation.optimizer is not None
             phi_lr = self.representation.optimizer.param_groups[0]["lr"]
@@ -469,7 +489,7 @@ class HIRO(OffPolicyAlgorithm):
             self.replay_buffer_class = goal_representations.RepresentationReplayBuffer
         if self.replay_buffer_class is None:
             self.replay_buffer_class = variants.GoalRelabelReplayBuffer if self.low_relabel_fraction > 0 else ReplayBuffer
-        low_buffer_kwargs = self.replay_buffer_kwargs
+        low_buffer_kwargs = {"handle_timeout_termination": bool(self.handle_timeout_termination), **self.replay_buffer_kwargs}
         if self.representation is not None:
             low_buffer_kwargs = {"input_dim": self.representation.input_dim, **low_buffer_kwargs}
         if issubclass(self.replay_buffer_class, variants.GoalRelabelReplayBuffer):
@@ -499,6 +519,7 @@ class HIRO(OffPolicyAlgorithm):
                 device=self.device,
                 n_envs=self.n_envs,
                 c=self.c,
+                handle_timeout_termination=bool(self.handle_timeout_termination),
                 low_action_dim=int(np.prod(self.action_space.shape)),
                 goal_spec=self.resolved_goal_spec,
                 correction=self.correction,

@@ -126,3 +126,31 @@ def test_same_setting_compares_arrays_and_plain_values(learning: ModuleType) -> 
     assert not learning._same_setting({"net_arch": [64, 64]}, {"net_arch": [300, 300]})
     assert learning._same_setting(None, None) and not learning._same_setting("fun", None)
     assert learning._same_setting(object(), object())  # not a plain value: not compared
+
+
+def test_runs_keep_their_best_evaluation_and_summarise(learning: ModuleType, tmp_path: Path) -> None:
+    """The best evaluation's model is re-evaluated on fresh episodes; summary.csv holds one row per algorithm."""
+    import csv
+
+    path = learning.run("hiro", "PointMaze-v0", 0, 300, 100, 2, str(tmp_path), probe_trials=0, best_episodes=2)
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    for row in rows:
+        assert float(row["any_step_success_rate"]) >= float(row["success_rate"])
+    assert (tmp_path / "models" / "hiro_seed0_best.zip").exists()
+    with open(tmp_path / "best" / "hiro_seed0.csv") as f:
+        (best,) = list(csv.DictReader(f))
+    assert best["best_step"] == max(rows, key=learning._score)["step"]
+    assert int(best["reeval_episodes"]) == 2 and np.isfinite(float(best["reeval_final_distance"]))
+    (entry,) = learning.summarize(str(tmp_path))
+    assert entry["algo"] == "hiro" and entry["n_seeds"] == 1 and entry["final_step"] == 300 and entry["best_n_seeds"] == 1
+    assert (tmp_path / "summary.csv").exists()
+
+
+def test_the_best_is_the_highest_success_then_the_smallest_distance(learning: ModuleType) -> None:
+    rows = [
+        {"success_rate": "0.2", "final_distance": "3.0"},
+        {"success_rate": "0.2", "final_distance": "2.0"},
+        {"success_rate": "0.0", "final_distance": "0.5"},
+    ]
+    assert max(rows, key=learning._score) is rows[1]

@@ -104,7 +104,8 @@ def test_ant_stands_under_zero_action_and_survives_random_torques() -> None:
     env = MazeEnv("ant", "maze")
     env.reset(seed=0)
     _zero_steps(env, 100)
-    assert 0.4 < env.data.qpos[2] < 0.8
+    # the release's soft contacts (solimp .8 .8 .01) let the feet sink a little: the torso rests at about 0.38
+    assert 0.3 < env.data.qpos[2] < 0.8
     env.reset(seed=0)
     env.action_space.seed(0)
     for _ in range(300):
@@ -347,3 +348,16 @@ def test_rgb_array_render_shows_subgoal(env_id: str, subgoal: tuple[float, float
     env.unwrapped.set_subgoal(None)
     np.testing.assert_array_equal(env.render(), plain)
     env.close()
+
+
+def test_ant_contacts_are_the_releases() -> None:
+    """The release's ant.xml sets the default geom's solref ".02 1" and solimp ".8 .8 .01": softer than MuJoCo's default."""
+    env = MazeEnv("ant", "maze")
+    model = env.model
+    for name in ("torso_geom", "left_ankle_geom", "fourth_ankle_geom"):
+        geom = model.geom(name).id
+        np.testing.assert_allclose(model.geom_solref[geom], [0.02, 1.0])
+        np.testing.assert_allclose(model.geom_solimp[geom][:3], [0.8, 0.8, 0.01])
+    assert model.opt.timestep == 0.02
+    np.testing.assert_allclose(model.actuator_ctrlrange, np.tile([-30.0, 30.0], (8, 1)))
+    np.testing.assert_allclose(model.actuator_gear[:, 0], 1.0)

@@ -334,3 +334,36 @@ def test_loading_a_foreign_replay_buffer_is_a_clear_error(tmp_path):
     model = make_model()
     with pytest.raises(ValueError, match="does not hold HIRO replay buffers"):
         model.load_replay_buffer(tmp_path / "td3_buffer.pkl")
+
+
+def test_critic_weight_decay_applies_to_both_critics_only(tmp_path):
+    model = make_model(critic_weight_decay=1e-4)
+    model.save(tmp_path / "model")
+    for policy in (model.policy, model.high_policy, *(lambda m: (m.policy, m.high_policy))(HIRO.load(tmp_path / "model"))):
+        assert all(group["weight_decay"] == 1e-4 for group in policy.critic.optimizer.param_groups)
+        assert all(group["weight_decay"] == 0 for group in policy.actor.optimizer.param_groups)
+    assert all(group["weight_decay"] == 0 for group in make_model().policy.critic.optimizer.param_groups)
+
+
+@pytest.mark.parametrize("value", [-1e-4, "1e-4", True, None])
+def test_critic_weight_decay_rejects_bad_values(value):
+    with pytest.raises(ValueError, match="critic_weight_decay"):
+        make_model(critic_weight_decay=value)
+
+
+@pytest.mark.parametrize("handle", [True, False])
+def test_time_limit_is_terminal_only_when_asked(handle):
+    """handle_timeout_termination=False: an episode cut by the time limit is a terminal state at both levels."""
+    model = make_model(handle_timeout_termination=handle, learning_starts=1000)
+    model.learn(200)  # TinyPointEnv's episodes are cut at 50 steps: 4 time limits, no real termination
+    assert model.replay_buffer.handle_timeout_termination is handle
+    assert model.high_replay_buffer.handle_timeout_termination is handle
+    low = model.replay_buffer
+    ends = low.dones[: low.size()].astype(bool)
+    assert ends.sum() >= 3
+    assert (low.dones[: low.size()] * (1 - low.timeouts[: low.size()])).sum() == (0 if handle else ends.sum())
+    high = model.high_replay_buffer
+    masked = high.dones[: high.size()] * (1 - high.timeouts[: high.size()])
+    assert masked.sum() == (0 if handle else high.dones[: high.size()].sum())
+    with pytest.raises(ValueError, match="handle_timeout_termination"):
+        make_model(handle_timeout_termination="no")

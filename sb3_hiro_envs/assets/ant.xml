@@ -1,5 +1,13 @@
-<!-- The ant of the HIRO release (tensorflow/models research/efficient-hrl): Gymnasium's ant.xml (MIT)
-     with timestep 0.02 (instead of 0.01) and motors of control range +-30 with gear 1 (instead of +-1, gear 150). -->
+<!-- The ant of the HIRO release (tensorflow/models research/efficient-hrl, environments/assets/ant.xml),
+     checked attribute by attribute against it. Every attribute that changes the physics is the release's:
+     - option: timestep 0.02 (Gymnasium's ant.xml: 0.01), RK4;
+     - default joint: armature 1, damping 1, limited; default geom: condim 3, conaffinity 0, margin 0.01,
+       friction 1 0.5 0.5, density 5, and the contact softness solref ".02 1" / solimp ".8 .8 .01" (Gymnasium's
+       ant.xml leaves both out, so MuJoCo's default solimp "0.9 0.95 0.001", a stiffer contact, applies there);
+     - bodies, geoms, joint axes and ranges (hips -30..30 deg, ankles 30..70 or -70..-30 deg), init_qpos: the same;
+     - motors: control range +-30, gear 1 (MuJoCo's default gear, written out; Gymnasium's: +-1, gear 150).
+     Not in the release, and without effect on the dynamics: the floor's checker material and the
+     torso's tracking camera (both for rendering), and the root joint's axis, which a free joint ignores. -->
 <mujoco model="ant">
   <compiler angle="degree" coordinate="local" inertiafromgeom="true"/>
   <option integrator="RK4" timestep="0.02"/>
@@ -8,7 +16,7 @@
   </custom>
   <default>
     <joint armature="1" damping="1" limited="true"/>
-    <geom conaffinity="0" condim="3" density="5.0" friction="1 0.5 0.5" margin="0.01" rgba="0.8 0.6 0.4 1"/>
+    <geom conaffinity="0" condim="3" density="5.0" friction="1 0.5 0.5" margin="0.01" rgba="0.8 0.6 0.4 1" solimp=".8 .8 .01" solref=".02 1"/>
   </default>
   <asset>
     <texture builtin="gradient" height="100" rgb1="1 1 1" rgb2="0 0 0" type="skybox" width="100"/>
