@@ -298,7 +298,14 @@ def run(
         model.learn(steps - model.num_timesteps, callback=callback, log_interval=None, reset_num_timesteps=not resumed)
     model.save(Path(out) / "models" / f"{name}_seed{seed}")
     if best_episodes > 0 and best["row"] is not None:
-        write_best(type(model).load(best_model), env_id, best["row"], best_episodes, seed, Path(out) / "best" / f"{name}_seed{seed}.csv")
+        write_best(
+            type(model).load(best_model),
+            env_id,
+            best["row"],
+            best_episodes,
+            seed,
+            Path(out) / "best" / f"{name}_seed{seed}.csv",
+        )
     return str(path)
 
 
@@ -360,7 +367,14 @@ def _same_setting(first: Any, second: Any) -> bool:
 
 
 #: the columns of ``runs/*.csv`` that ``curves.csv`` averages over seeds
-METRICS = ("success_rate", "any_step_success_rate", "final_distance", "subgoal_final_distance", "subgoal_distance_ratio", "low_level_probe")
+METRICS = (
+    "success_rate",
+    "any_step_success_rate",
+    "final_distance",
+    "subgoal_final_distance",
+    "subgoal_distance_ratio",
+    "low_level_probe",
+)
 
 
 def aggregate(out: str) -> list[dict[str, Any]]:
@@ -419,9 +433,7 @@ def summarize(out: str) -> list[dict[str, Any]]:
             "seeds_ever_successful": sum(any(float(r["success_rate"]) > 0 for r in rows) for rows in seeds),
         }
         for key in ("success_rate", "any_step_success_rate", "final_distance"):
-            entry[f"final_{key}_mean"], entry[f"final_{key}_se"] = mean_se(
-                [float(row.get(key) or "nan") for row in last]
-            )
+            entry[f"final_{key}_mean"], entry[f"final_{key}_se"] = mean_se([float(row.get(key) or "nan") for row in last])
         best = bests.get(algo, [])
         entry["best_n_seeds"] = len(best)
         entry["best_success_rate_mean"], entry["best_success_rate_se"] = mean_se(

@@ -353,9 +353,7 @@ class HIRO(OffPolicyAlgorithm):
         ):
             raise ValueError(f"`critic_weight_decay` must be a float >= 0, got {self.critic_weight_decay!r}")
         if not isinstance(self.handle_timeout_termination, (bool, np.bool_)):
-            raise ValueError(
-                f"`handle_timeout_termination` must be True or False, got {self.handle_timeout_termination!r}"
-            )
+            raise ValueError(f"`handle_timeout_termination` must be True or False, got {self.handle_timeout_termination!r}")
         if self.n_correction_samples < 0:
             raise ValueError(f"`n_correction_samples` must be >= 0, got {self.n_correction_samples}")
         if self.intrinsic_reward not in INTRINSIC_REWARDS:
