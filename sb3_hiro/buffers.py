@@ -100,7 +100,9 @@ class HierarchicalReplayBuffer(ReplayBuffer):
             raise ValueError("HierarchicalReplayBuffer needs a goal_spec")
         if isinstance(observation_space, spaces.Box) and observation_space.dtype != np.float32:
             # the networks run in float32: store float32 whatever the env's dtype (MuJoCo envs give float64)
-            observation_space = spaces.Box(observation_space.low, observation_space.high, dtype=np.float32)
+            # bounds cast first: Box would warn that it lowers their precision
+            low, high = observation_space.low.astype(np.float32), observation_space.high.astype(np.float32)
+            observation_space = spaces.Box(low, high, dtype=np.float32)
         # Windows end at different steps in different envs: one flat ring buffer for all envs.
         super().__init__(buffer_size, observation_space, action_space, device, n_envs=1, handle_timeout_termination=True)
         self.n_envs_collecting = n_envs
@@ -196,14 +198,16 @@ class HierarchicalReplayBuffer(ReplayBuffer):
         return self._get_windows(np.random.randint(0, upper_bound, size=batch_size), env)
 
     def _get_windows(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> WindowSamples:
-        window_obs = self.to_torch(self.window_observations[batch_inds])
+        raw_window_obs = self.window_observations[batch_inds]
+        window_obs = self.to_torch(raw_window_obs)
         return WindowSamples(
             observations=self.to_torch(self._normalize_obs(self.observations[batch_inds, 0], env)),
             goals=self.to_torch(self.actions[batch_inds, 0]),
             next_observations=self.to_torch(self._normalize_obs(self.next_observations[batch_inds, 0], env)),
             dones=self.to_torch(self.dones[batch_inds] * (1 - self.timeouts[batch_inds])),
             rewards=self.to_torch(self._normalize_reward(self.rewards[batch_inds], env)),
-            low_states=self.low_input.state(window_obs),
+            # the low level reads normalised states (VecNormalize); the goal dims stay raw
+            low_states=self.low_input.state(self.to_torch(self._normalize_obs(raw_window_obs, env))),
             state_goal_dims=self.low_input.goal_dims(window_obs),
             window_actions=self.to_torch(self.window_actions[batch_inds]),
             window_lengths=self.to_torch(self.window_lengths[batch_inds]),

@@ -28,7 +28,7 @@ from stable_baselines3.common.type_aliases import (
     TrainFreq,
 )
 from stable_baselines3.common.utils import FloatSchedule, is_vectorized_observation, polyak_update, should_collect_more_steps
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from stable_baselines3.td3.policies import TD3Policy
 from torch.nn import functional as F
 
@@ -36,7 +36,7 @@ from sb3_hiro import representation as goal_representations
 from sb3_hiro import variants
 from sb3_hiro.buffers import HierarchicalReplayBuffer
 from sb3_hiro.correction import CORRECTIONS
-from sb3_hiro.goals import INTRINSIC_REWARDS, GoalSpec, LowLevelInput, goal_transition
+from sb3_hiro.goals import INTRINSIC_REWARDS, ArrayT, GoalSpec, LowLevelInput, goal_transition
 from sb3_hiro.policies import MlpPolicy
 
 SelfHIRO = TypeVar("SelfHIRO", bound="HIRO")
@@ -69,6 +69,47 @@ def _positive(name: str, value: float, integer: bool = False) -> None:
     if (integer and (not isinstance(value, (int, np.integer)) or isinstance(value, bool))) or not value > 0:
         kind = "a positive integer" if integer else "positive"
         raise ValueError(f"`{name}` must be {kind}, got {value!r}")
+
+
+#: saved parameters that only a HIRO model has
+_HIRO_SAVED_KEYS = ("c", "high_buffer_size", "high_train_freq")
+
+
+def _saved_by_other_algorithm(path: str | pathlib.Path | io.BufferedIOBase) -> str | None:
+    """
+    Which algorithm saved the SB3 zip at ``path``, if it was not HIRO (``None``: HIRO's, or not readable here,
+    in which case SB3's own load reports the problem).
+    """
+    import json
+    import re
+    import zipfile
+
+    try:
+        if isinstance(path, (str, pathlib.Path)):
+            candidates = [pathlib.Path(path), pathlib.Path(f"{path}.zip")]
+            file = next((candidate for candidate in candidates if candidate.is_file()), None)
+            if file is None:
+                return None
+            with zipfile.ZipFile(file) as archive:
+                data = json.loads(archive.read("data"))
+        else:
+            position = path.tell()
+            with zipfile.ZipFile(path) as archive:
+                data = json.loads(archive.read("data"))
+            path.seek(position)
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+    if all(key in data for key in _HIRO_SAVED_KEYS):
+        return None
+    policy = data.get("policy_class", {})
+    module = str(policy.get("__module__", "an unknown module")) if isinstance(policy, dict) else "an unknown module"
+    found = re.search(r"<function (\w+)\.__init__", str(policy.get("__init__", ""))) if isinstance(policy, dict) else None
+    policy_name = f"{module}.{found.group(1)}" if found else module
+    parts = module.split(".")
+    library = parts[0] if parts else module
+    algo = parts[1].upper() if len(parts) > 2 and parts[-1] == "policies" else None
+    who = f"{library}'s {algo}" if algo else "another algorithm"
+    return f"{who} (policy {policy_name}; HIRO's saved settings {list(_HIRO_SAVED_KEYS)} are missing)"
 
 
 class HIRO(OffPolicyAlgorithm):
@@ -341,6 +382,8 @@ class HIRO(OffPolicyAlgorithm):
         _positive("reward_scale", self.reward_scale)
         _positive("high_train_freq", self.high_train_freq, integer=True)
         _positive("policy_delay", self.policy_delay, integer=True)
+        _positive("buffer_size", self.buffer_size, integer=True)
+        _positive("batch_size", self.batch_size, integer=True)
         _positive("high_buffer_size", self.high_buffer_size, integer=True)
         if self.high_batch_size is not None:
             _positive("high_batch_size", self.high_batch_size, integer=True)
@@ -426,6 +469,11 @@ class HIRO(OffPolicyAlgorithm):
 
     def _setup_model(self) -> None:
         self._check_arguments()
+        if self.goal_representation == "learned" and self._obs_normalizer() is not None:
+            raise ValueError(
+                "goal_representation='learned' reads phi's inputs raw and cannot be combined with a VecNormalize env "
+                "that normalises observations (norm_obs=True): use VecNormalize(norm_obs=False) or the raw goals"
+            )
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
         self._convert_train_freq()
@@ -579,6 +627,75 @@ class HIRO(OffPolicyAlgorithm):
         self._exploration_std = {"low": noise("exploration_noise", "low"), "high": noise("high_exploration_noise", "high")}
         self._rollout_state: dict[str, np.ndarray] | None = None
 
+    # ------------------------------------------------------------------ VecNormalize
+    # Everything HIRO stores and computes (goals, h, the intrinsic reward, the windows) is in raw
+    # observation units; only the networks' inputs are normalised, with the statistics of now.
+    def _obs_normalizer(self) -> VecNormalize | None:
+        """The VecNormalize env whose observation statistics the networks' inputs use, if any."""
+        env = self._vec_normalize_env
+        return env if env is not None and env.norm_obs else None
+
+    def _network_obs(self, obs: np.ndarray) -> np.ndarray:
+        """The high level's input for raw env observations: normalised under VecNormalize."""
+        env = self._obs_normalizer()
+        return obs if env is None else np.asarray(env.normalize_obs(obs), dtype=np.float32)
+
+    def _network_low_obs(self, low_obs: ArrayT) -> ArrayT:
+        """
+        The low level's input for raw ``[state, goal]`` rows: under VecNormalize the state part is
+        normalised (dims zeroed for the low level stay 0), the goal stays in goal units.
+        """
+        env = self._obs_normalizer()
+        if env is None:
+            return low_obs
+        indices, state_dim = self.low_input.state_indices, self.low_input.state_dim
+        mean = env.obs_rms.mean[indices].astype(np.float32)
+        std = np.sqrt(env.obs_rms.var[indices] + env.epsilon).astype(np.float32)
+        keep = np.asarray(self.low_input.keep_mask, dtype=np.float32)
+        if isinstance(low_obs, th.Tensor):
+            mean_t, std_t, keep_t = (th.as_tensor(v, device=low_obs.device) for v in (mean, std, keep))
+            state = ((low_obs[..., :state_dim] - mean_t) / std_t).clamp(-env.clip_obs, env.clip_obs) * keep_t
+            return th.cat([state, low_obs[..., state_dim:]], dim=-1)  # type: ignore[return-value]
+        state = np.clip((low_obs[..., :state_dim] - mean) / std, -env.clip_obs, env.clip_obs) * keep
+        return np.concatenate([state, low_obs[..., state_dim:]], axis=-1).astype(np.float32)  # type: ignore[return-value]
+
+    def _check_finite(self, obs: np.ndarray, rewards: np.ndarray | None = None, where: str | None = None) -> None:
+        """
+        Raise before a NaN or inf in an observation or a reward reaches the buffers or the networks.
+
+        :param obs: observations, shape (n_envs, obs_dim)
+        :param rewards: rewards, shape (n_envs,); None: observations only
+        :param where: what the error names as the place (default: ``predict`` without rewards, else the collection step)
+        """
+        bad_obs = ~np.isfinite(obs)
+        bad_rewards = (
+            np.zeros(len(obs), dtype=bool) if rewards is None else ~np.isfinite(np.asarray(rewards, dtype=np.float64))
+        )
+        if not (bad_obs.any() or bad_rewards.any()):
+            return
+        if where is None:
+            where = "predict" if rewards is None else f"collection, step {self.num_timesteps} (num_timesteps)"
+        problems = []
+        for i in np.flatnonzero(bad_obs.any(axis=-1) | bad_rewards):
+            parts = []
+            if bad_obs[i].any():
+                dims = np.flatnonzero(bad_obs[i])
+                parts.append(f"observation dims {dims.tolist()} = {obs[i][dims].tolist()}")
+            if bad_rewards[i]:
+                parts.append(f"reward = {float(np.asarray(rewards)[i])}")
+            problems.append(f"env {i}: " + ", ".join(parts))
+        raise ValueError(
+            f"HIRO got a non-finite value at {where}: " + "; ".join(problems) + ". It would spread into both levels' "
+            "networks, so nothing of it was stored (the replay buffers and the networks are as before this step). Find "
+            "where the env produces it, e.g. by wrapping it in stable_baselines3.common.vec_env.VecCheckNan(env, "
+            "raise_exception=True)"
+        )
+
+    def _raw_obs(self, obs: np.ndarray) -> np.ndarray:
+        """Raw env observations from those a VecNormalize env returns (``predict``'s input)."""
+        env = self._obs_normalizer()
+        return obs if env is None else np.asarray(env.unnormalize_obs(obs), dtype=np.float32)
+
     @staticmethod
     def _frozen_copy(module: th.nn.Module) -> th.nn.Module:
         clone = copy.deepcopy(module)
@@ -606,17 +723,17 @@ class HIRO(OffPolicyAlgorithm):
 
     # ------------------------------------------------------------------ acting
     def _high_level_goals(self, obs: np.ndarray, explore: bool, high_actor: th.nn.Module) -> np.ndarray:
-        """Goals g (goal units) proposed by ``high_actor`` for ``obs``, with exploration noise if asked."""
+        """Goals g (goal units) proposed by ``high_actor`` for raw ``obs``, with exploration noise if asked."""
         with th.no_grad():
-            scaled = high_actor(th.as_tensor(obs, device=self.device)).cpu().numpy()
+            scaled = high_actor(th.as_tensor(self._network_obs(obs), device=self.device)).cpu().numpy()
         if explore:
             scaled = np.clip(scaled + np.random.normal(size=scaled.shape) * self._exploration_std["high"], -1.0, 1.0)
         return (scaled * self._goal_half_range).astype(np.float32)
 
     def _low_level_actions(self, low_obs: np.ndarray, explore: bool) -> np.ndarray:
-        """Low-level actions scaled to [-1, 1] for ``[state, goal]`` rows, with exploration noise if asked."""
+        """Low-level actions scaled to [-1, 1] for raw ``[state, goal]`` rows, with exploration noise if asked."""
         with th.no_grad():
-            scaled = self.policy.actor(th.as_tensor(low_obs, device=self.device)).cpu().numpy()
+            scaled = self.policy.actor(th.as_tensor(self._network_low_obs(low_obs), device=self.device)).cpu().numpy()
         if explore:
             scaled = np.clip(scaled + np.random.normal(size=scaled.shape) * self._exploration_std["low"], -1.0, 1.0)
         return scaled.astype(np.float32)
@@ -694,6 +811,8 @@ class HIRO(OffPolicyAlgorithm):
         obs = np.asarray(observation, dtype=np.float32)
         vectorized = is_vectorized_observation(obs, self.observation_space)
         obs = obs.reshape((-1, *self.observation_space.shape))
+        self._check_finite(obs)
+        obs = self._raw_obs(obs)
         n = len(obs)
         if state is None:
             subgoals = np.zeros((n, self._goal_dim), dtype=np.float32)
@@ -777,8 +896,10 @@ class HIRO(OffPolicyAlgorithm):
         num_collected_steps, num_collected_episodes = 0, 0
         callback.on_rollout_start()
         continue_training = True
+        vec_normalize = self._vec_normalize_env
         while should_collect_more_steps(train_freq, num_collected_steps, num_collected_episodes):
-            obs = np.asarray(self._last_obs, dtype=np.float32)
+            # raw observations (VecNormalize's originals): goals, h, the intrinsic reward and the windows live in them
+            obs = np.asarray(self._last_obs if vec_normalize is None else self._last_original_obs, dtype=np.float32)
             new_goal = rs["new_goal"]
             warmup = self.num_timesteps < learning_starts
             pretrain = self.num_timesteps < self.low_pretrain_steps
@@ -801,7 +922,9 @@ class HIRO(OffPolicyAlgorithm):
             if self.correction == "importance":  # the behaviour policy's log-probability of each window
                 rs["behaviour_log_probs"][new_goal] = 0.0
                 if not warmup:  # the warm-up's uniform actions count 0
-                    rs["behaviour_log_probs"] += variants.behaviour_log_probs(self.policy.actor, low_obs, scaled_action)
+                    rs["behaviour_log_probs"] += variants.behaviour_log_probs(
+                        self.policy.actor, self._network_low_obs(low_obs), scaled_action
+                    )
             # index of this step within each env's window
             k = rs["steps"] - 1
             rs["window_obs"][np.arange(env.num_envs), k] = obs
@@ -816,11 +939,22 @@ class HIRO(OffPolicyAlgorithm):
                 return RolloutReturn(num_collected_steps * env.num_envs, num_collected_episodes, continue_training=False)
             self._update_info_buffer(infos, dones)
 
-            # the true next state (VecEnv auto-resets: the terminal one is in infos)
-            next_obs = np.array(new_obs, dtype=np.float32)
+            # the true next state (VecEnv auto-resets: the terminal one is in infos), raw
+            new_raw_obs = new_obs if vec_normalize is None else vec_normalize.get_original_obs()
+            next_obs = np.array(new_raw_obs, dtype=np.float32)
             for i in np.flatnonzero(dones):
                 if infos[i].get("terminal_observation") is not None:
-                    next_obs[i] = infos[i]["terminal_observation"]
+                    terminal = infos[i]["terminal_observation"]
+                    next_obs[i] = terminal if vec_normalize is None else vec_normalize.unnormalize_obs(terminal)
+
+            # the original rewards: the high-level buffer normalises the window's sum when it is sampled, as SB3's do
+            original_rewards = rewards if vec_normalize is None else vec_normalize.get_original_reward()
+            self._check_finite(next_obs, original_rewards)
+            if dones.any():  # the first observations of the episodes that start now
+                self._check_finite(
+                    np.asarray(new_raw_obs, dtype=np.float32) * dones[:, None],  # the others are checked above
+                    where=f"collection, the reset after step {self.num_timesteps} (num_timesteps)",
+                )
 
             # low level: intrinsic reward and next goal by the goal transition h
             state_goal, next_state_goal = self.low_input.goal_dims(obs), self.low_input.goal_dims(next_obs)
@@ -839,7 +973,7 @@ class HIRO(OffPolicyAlgorithm):
             self.logger.record_mean("rollout/intrinsic_reward", float(r_low.mean()))
 
             # high level: finished windows
-            rs["reward_sum"] += np.asarray(rewards, dtype=np.float32)
+            rs["reward_sum"] += np.asarray(original_rewards, dtype=np.float32)
             window_end = dones | (rs["steps"] >= self.c)
             if window_end.any() and not pretrain:  # pre-training: the high level does not learn
                 timeouts = np.array([infos[i].get("TimeLimit.truncated", False) for i in range(env.num_envs)])
@@ -866,6 +1000,8 @@ class HIRO(OffPolicyAlgorithm):
             rs["new_goal"] = window_end
 
             self._last_obs = new_obs
+            if vec_normalize is not None:
+                self._last_original_obs = new_raw_obs
             self._update_current_progress_remaining(self.num_timesteps, self._total_timesteps)
             self._on_step()
             for done in dones:
@@ -932,7 +1068,13 @@ class HIRO(OffPolicyAlgorithm):
         frozen = self.freeze_low_level and self.num_timesteps > self.low_pretrain_steps
         for _ in range(0 if frozen else gradient_steps):
             self._n_updates += 1
-            data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)
+            # the low-level buffer holds raw [state, goal] rows: their state part is normalised here, not by the buffer
+            data = self.replay_buffer.sample(batch_size, env=None)
+            if self._obs_normalizer() is not None:
+                data = data._replace(
+                    observations=self._network_low_obs(data.observations),
+                    next_observations=self._network_low_obs(data.next_observations),
+                )
             if self.representation is not None:
                 data = self._train_representation(data)
             critic_loss, actor_loss = self._td3_update(
@@ -1061,6 +1203,36 @@ class HIRO(OffPolicyAlgorithm):
         super().save(*args, **kwargs)
 
     save.__doc__ = OffPolicyAlgorithm.save.__doc__
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfHIRO],
+        path: str | pathlib.Path | io.BufferedIOBase,
+        env: GymEnv | None = None,
+        device: th.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfHIRO:
+        """
+        Load a HIRO model from a zip file (SB3's ``load``), after checking that HIRO saved it.
+
+        :param path: the saved model (``.zip`` may be left out), or a file object
+        :param env: the env to run it in (checked against the saved spaces)
+        :param device: where to load it
+        :param custom_objects: saved values to replace (SB3's meaning)
+        :param print_system_info: print the saving and the current system's versions
+        :param force_reset: reset the env before the next ``learn``
+        :return: the model
+        """
+        saved_by = _saved_by_other_algorithm(path)
+        if saved_by is not None:
+            raise ValueError(
+                f"{path} is not a HIRO model: it was saved by {saved_by}. Load it with that algorithm's own load(); "
+                "HIRO.load() takes the zip files that HIRO.save() writes"
+            )
+        return super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
 
     # ------------------------------------------------------------------ saving
     def _excluded_save_params(self) -> list[str]:

@@ -7,6 +7,7 @@ import hashlib
 import math
 import os
 import shutil
+import sys
 import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Callable
@@ -104,6 +105,23 @@ def check_render_mode(render_mode: str | None) -> None:
     """
     if render_mode is not None and render_mode not in RENDER_MODES:
         raise ValueError(f"render_mode={render_mode!r} is not supported; choose None or one of {list(RENDER_MODES)}")
+    if render_mode == "human":
+        problem = human_rendering_problem()
+        if problem is not None:
+            raise RuntimeError(
+                f"render_mode='human' needs a window, but {problem}. Render off-screen instead: "
+                "render_mode='rgb_array' with MUJOCO_GL=egl (or osmesa) set in the environment"
+            )
+
+
+def human_rendering_problem() -> str | None:
+    """Why a MuJoCo window cannot open here (None: it may): checked before GLFW would abort the process."""
+    backend = os.environ.get("MUJOCO_GL", "").lower()
+    if backend in ("egl", "osmesa"):
+        return f"MUJOCO_GL={backend} renders off-screen only"
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        return "this machine has no display (neither DISPLAY nor WAYLAND_DISPLAY is set)"
+    return None
 
 
 class HIROMujocoEnv(MujocoEnv):

@@ -200,6 +200,14 @@ class MazeEnv(HIROMujocoEnv):
         agent_obj = make_agent(agent, reset_noise_scale=reset_noise_scale)
         self.layout = get_layout(layout)
         self.task: NavigationTask = TASKS[self.layout.name].scaled(agent_obj.scale)
+        for name, value in (("evaluate", evaluate), ("multi_target", multi_target)):
+            if not isinstance(value, (bool, np.bool_)):
+                raise ValueError(f"{name}={value!r} must be True or False")
+        if evaluate and target is not None:
+            raise ValueError(
+                f"evaluate=True sets the task's evaluation target {tuple(self.task.eval_target)} and target={target!r} "
+                "another one: give one of them"
+            )
         self.evaluate = evaluate
         self.multi_target = multi_target
         self._fixed_target = None if target is None else self._check_target(target, agent_obj)
@@ -227,6 +235,20 @@ class MazeEnv(HIROMujocoEnv):
         inside = x_min <= value[0] <= x_max and y_min <= value[1] <= y_max and (dim == 2 or 0.0 <= value[2] <= z_max)
         if not inside:
             raise ValueError(f"target={target!r} is outside the {agent.name} {self.layout.name!r} arena; allowed: {allowed}")
+        i, j = self.layout.cell_of(float(value[0]), float(value[1]), agent.cell_size)
+        i, j = min(max(i, 0), len(self.layout.grid) - 1), min(max(j, 0), len(self.layout.grid[0]) - 1)  # on the edge
+        if self.layout.grid[i][j] == WALL:
+            free = [
+                self.layout.cell_center(r, c, agent.cell_size)
+                for r, row in enumerate(self.layout.grid)
+                for c, code in enumerate(row)
+                if code != WALL
+            ]
+            raise ValueError(
+                f"target={target!r} is inside a wall of the {agent.name} {self.layout.name!r} maze (cell row {i}, column "
+                f"{j}), where the agent can never be; the centres of the cells it can reach are "
+                + ", ".join(f"({x:g}, {y:g})" for x, y in free)
+            )
         return value
 
     def _cell_code(self, x: float, y: float) -> int:

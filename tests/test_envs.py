@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import sys
 import warnings
 
 import gymnasium as gym
@@ -361,3 +362,36 @@ def test_ant_contacts_are_the_releases() -> None:
     assert model.opt.timestep == 0.02
     np.testing.assert_allclose(model.actuator_ctrlrange, np.tile([-30.0, 30.0], (8, 1)))
     np.testing.assert_allclose(model.actuator_gear[:, 0], 1.0)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"evaluate": True, "target": (0.0, 16.0)}, "evaluate=True sets the task's evaluation target"),
+        ({"evaluate": "yes"}, "evaluate='yes' must be True or False"),
+        ({"multi_target": 1}, "multi_target=1 must be True or False"),
+        ({"target": (8.0, 8.0)}, r"inside a wall .* \(cell row 2, column 2\)"),
+        ({"target": (-8.0, 0.0)}, "inside a wall"),
+    ],
+)
+def test_maze_env_arguments_get_clear_errors(kwargs, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        gym.make("AntMaze-v0", **kwargs)
+
+
+def test_a_target_in_a_free_cell_or_on_a_block_is_accepted() -> None:
+    assert gym.make("AntMaze-v0", target=(8.0, 16.0)).unwrapped._fixed_target is not None
+    assert gym.make("PointPush-v0", target=(0.0, 4.0)).unwrapped._fixed_target is not None  # the movable block's cell
+
+
+def test_human_rendering_without_a_display_is_a_python_error(monkeypatch) -> None:
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setenv("MUJOCO_GL", "egl")
+    for env_id in ("PointMaze-v0", "AntGather-v0"):
+        with pytest.raises(RuntimeError, match=r"render_mode='rgb_array' with MUJOCO_GL=egl"):
+            gym.make(env_id, render_mode="human")
+    monkeypatch.setenv("MUJOCO_GL", "glfw")
+    if sys.platform.startswith("linux"):
+        with pytest.raises(RuntimeError, match="no display"):
+            gym.make("PointMaze-v0", render_mode="human")

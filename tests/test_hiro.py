@@ -367,3 +367,122 @@ def test_time_limit_is_terminal_only_when_asked(handle):
     assert masked.sum() == (0 if handle else high.dones[: high.size()].sum())
     with pytest.raises(ValueError, match="handle_timeout_termination"):
         make_model(handle_timeout_termination="no")
+
+
+def test_vec_normalize_keeps_goals_windows_and_rewards_raw(tmp_path):
+    """Under VecNormalize the buffers hold raw states; goals, h and the intrinsic reward are in raw goal units."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    env = VecNormalize(make_vec_env(TinyPointEnv, n_envs=2, seed=0), norm_obs=True, norm_reward=True)
+    model = HIRO("MlpPolicy", env, seed=0, c=5, **SMALL)
+    model.learn(400)
+    high = model.high_replay_buffer
+    n = high.size()
+    assert np.all(np.abs(high.actions[:n, 0]) <= 3.0 + 1e-5)  # stored goals: inside the goal range
+    windows, lengths = high.window_observations[:n], high.window_lengths[:n]
+    # raw positions: a window starts at its stored s_t, and the point moves at most 1 per step in x and y
+    np.testing.assert_allclose(windows[:, 0], high.observations[:n, 0])
+    steps = np.abs(np.diff(windows[..., :2], axis=1))
+    inside = np.arange(1, windows.shape[1])[None, :] < lengths[:, None]
+    assert np.all(steps[inside] <= 1.0 + 1e-5)
+    assert np.all(np.abs(windows[..., 2:]) <= 5.0 + 1e-5)  # the targets, raw
+    # the low level's buffer: raw [x, y, goal] rows, and the intrinsic reward -||s + g - s'|| in raw units
+    low = model.replay_buffer
+    m = low.size()
+    obs, next_obs = low.observations[:m].reshape(-1, 4), low.next_observations[:m].reshape(-1, 4)
+    done = low.dones[:m].reshape(-1).astype(bool)
+    expected = -np.linalg.norm(obs[:, :2] + obs[:, 2:] - next_obs[:, :2], axis=-1)
+    np.testing.assert_allclose(low.rewards[:m].reshape(-1)[~done], expected[~done], atol=1e-4)
+    assert np.all(np.abs(next_obs[:, :2] - obs[:, :2])[~done] <= 1.0 + 1e-5)
+    # the networks read normalised states
+    assert not np.allclose(model._network_low_obs(obs[:5]), obs[:5])
+
+    # saved with its VecNormalize statistics, the model predicts the same after loading
+    env.training = False  # as for an evaluation: the statistics stay as saved
+    model.save(tmp_path / "model")
+    env.save(str(tmp_path / "vecnormalize.pkl"))
+    obs = env.reset()
+    actions, state = model.predict(obs, deterministic=True)
+    env2 = VecNormalize.load(str(tmp_path / "vecnormalize.pkl"), make_vec_env(TinyPointEnv, n_envs=2, seed=0))
+    env2.training = False
+    loaded = HIRO.load(tmp_path / "model", env=env2)
+    actions2, state2 = loaded.predict(obs, deterministic=True)
+    np.testing.assert_allclose(actions, actions2, atol=1e-5)
+    np.testing.assert_allclose(state[0], state2[0], atol=1e-4)
+
+
+def test_learned_representation_refuses_normalised_observations():
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    env = VecNormalize(make_vec_env(TinyPointEnv, n_envs=1, seed=0))
+    with pytest.raises(ValueError, match="norm_obs"):
+        HIRO("MlpPolicy", env, goal_representation="learned", **SMALL)
+
+
+class _NanAt(gym.Wrapper):
+    """TinyPointEnv that returns a NaN in observation dim 1 (or in the reward) at its ``at``-th step."""
+
+    def __init__(self, env: gym.Env, at: int, in_reward: bool = False) -> None:
+        super().__init__(env)
+        self.at, self.in_reward, self.count = at, in_reward, 0
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.count += 1
+        if self.count == self.at:
+            if self.in_reward:
+                reward = float("nan")
+            else:
+                obs = obs.copy()
+                obs[1] = np.inf
+        return obs, reward, terminated, truncated, info
+
+
+@pytest.mark.parametrize("in_reward", [False, True])
+def test_non_finite_observations_and_rewards_are_refused_at_collection(in_reward):
+    env = make_vec_env(lambda: _NanAt(TinyPointEnv(), at=80, in_reward=in_reward), n_envs=1)
+    model = HIRO("MlpPolicy", env, seed=0, c=5, **SMALL)
+    with pytest.raises(ValueError, match="non-finite") as error:
+        model.learn(200)
+    message = str(error.value)
+    assert "env 0" in message and "VecCheckNan" in message and "step 80" in message
+    assert ("reward = nan" in message) if in_reward else ("observation dims [1]" in message)
+    # nothing of the bad step was stored, and the networks are finite
+    assert model.replay_buffer.size() == 79
+    assert np.isfinite(model.replay_buffer.observations[:79]).all() and np.isfinite(model.replay_buffer.rewards[:79]).all()
+    assert all(th.isfinite(p).all() for p in model.policy.parameters())
+
+
+def test_predict_refuses_a_non_finite_observation():
+    model = make_model()
+    with pytest.raises(ValueError, match=r"predict.*observation dims \[0\]"):
+        model.predict(np.array([np.nan, 0.0, 1.0, 1.0], dtype=np.float32))
+
+
+@pytest.mark.parametrize("name", ["buffer_size", "batch_size"])
+@pytest.mark.parametrize("value", [0, -5])
+def test_buffer_and_batch_sizes_must_be_positive(name, value):
+    with pytest.raises(ValueError, match=f"`{name}` must be a positive integer, got {value}"):
+        make_model(**{name: value})
+
+
+def test_load_names_the_algorithm_that_saved_another_zip(tmp_path):
+    from stable_baselines3 import TD3
+
+    TD3("MlpPolicy", "Pendulum-v1", buffer_size=100).save(tmp_path / "td3")
+    with pytest.raises(ValueError, match=r"td3 is not a HIRO model: it was saved by stable_baselines3's TD3"):
+        HIRO.load(tmp_path / "td3")
+    with open(tmp_path / "td3.zip", "rb") as f, pytest.raises(ValueError, match="not a HIRO model"):
+        HIRO.load(f)
+    make_model().save(tmp_path / "hiro")
+    assert isinstance(HIRO.load(tmp_path / "hiro.zip"), HIRO)
+
+
+def test_building_a_model_on_a_float64_env_warns_nothing():
+    import warnings
+
+    import sb3_hiro_envs  # noqa: F401
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        HIRO("MlpPolicy", "PointMaze-v0", buffer_size=100, high_buffer_size=100)
