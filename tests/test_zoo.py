@@ -119,6 +119,39 @@ def test_train_unknown_env_gives_rl_zoo3_error(tmp_path: Path) -> None:
     assert "Hyperparameters not found for hiro-Pendulum-v1" in result.stderr
 
 
+def test_rl_zoo3_own_train_does_not_know_hiro(tmp_path: Path) -> None:
+    """What docs/ZOO.md says: rl-zoo3 checks --algo against its own table before any plugin is imported."""
+    result = run("rl_zoo3.train", "--algo", "hiro", "--env", ENV_ID, "-n", "10", cwd=tmp_path)
+    assert result.returncode != 0 and "invalid choice: 'hiro'" in result.stderr
+
+
+def test_rl_zoo3_console_script_runs() -> None:
+    """The rl_zoo3 console script imports seaborn (the zoo extra installs it)."""
+    script = shutil.which("rl_zoo3") or pytest.skip("console script rl_zoo3 not on PATH")
+    output = check(
+        subprocess.run([script, "plot_train", "--help"], capture_output=True, text=True, timeout=120, env=SUBPROCESS_ENV)
+    )
+    assert "usage" in output
+
+
+def test_train_and_enjoy_with_normalize(tmp_path: Path) -> None:
+    """An entry with ``normalize: true``: VecNormalize wraps the env, its statistics are saved and loaded by enjoy."""
+    check(
+        run(
+            "sb3_hiro.train",
+            *("--algo", "hiro", "--env", ENV_ID, "-n", "400", "--eval-freq", "200", "--eval-episodes", "1"),
+            *("-f", "logs", "--seed", "2", "--num-threads", "1", *TINY, "normalize:True"),
+            cwd=tmp_path,
+        )
+    )
+    run_dir = tmp_path / "logs" / "hiro" / f"{ENV_ID}_1"
+    assert (run_dir / ENV_ID / "vecnormalize.pkl").is_file()
+    output = check(
+        run("sb3_hiro.enjoy", "--algo", "hiro", "--env", ENV_ID, "-f", "logs", "--no-render", "-n", "100", cwd=tmp_path)
+    )
+    assert "Loading running average" in output and "'norm_obs': True" in output
+
+
 # ---------------------------------------------------------------------- enjoy
 def test_enjoy_one_episode(trained: tuple[Path, str]) -> None:
     cwd, _ = trained

@@ -1,0 +1,135 @@
+"""
+Every shell command in README.md and docs/*.md runs, as written, with only its sizes made tiny.
+
+Each fenced ``bash`` block's commands run in order (a training command before the enjoy that
+loads its model) in a scratch folder that links the repository's ``benchmarks/`` and
+``hyperparams/``. :func:`tiny` shrinks step counts, evaluations, trials and seeds; nothing
+else of a command changes. The only commands not run are those listed in :data:`NOT_RUN`, each
+with the reason.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ["README.md", *sorted(str(path.relative_to(ROOT)) for path in (ROOT / "docs").glob("*.md"))]
+
+#: commands that are not run here, by a pattern they contain, with the reason
+NOT_RUN = {
+    "pytest": "the test command itself (CI runs it)",
+    "createdb": "needs a PostgreSQL server",
+    "optuna create-study": "needs a PostgreSQL server",
+    "postgresql://": "needs a PostgreSQL server",
+}
+#: the install steps of the set-up commands: done by CI's own install, dropped from a command
+INSTALL = re.compile(r"(python -c \"import torch\" 2>/dev/null \|\| )?pip install [^;&|]*(\s*(&&|;)\s*)?")
+TINY_HYPERPARAMS = "learning_starts:100"
+
+
+def shell_commands(text: str) -> list[str]:
+    """The commands of a markdown text's ``bash`` / ``sh`` / ``shell`` fences, continuation lines joined."""
+    commands = []
+    for block in re.findall(r"```(?:bash|sh|shell)\n(.*?)```", text, flags=re.S):
+        for line in block.replace("\\\n", " ").splitlines():
+            line = line.strip()
+            if line and not line.startswith("#"):
+                commands.append(line)
+    return commands
+
+
+def _set(command: str, flag: str, value: str, add: bool = True) -> str:
+    """``flag value`` in the command: its value replaced where it is given, else appended (if ``add``)."""
+    pattern = re.compile(rf"(?<!\S){re.escape(flag)}(\s+)(?:[^\s-][^\s]*(?:\s+(?!-)[^\s;&|#]+)*)")
+    if pattern.search(command):
+        return pattern.sub(lambda m: f"{flag}{m.group(1)}{value}", command, count=1)
+    return _append(command, f"{flag} {value}") if add else command
+
+
+def _append(command: str, extra: str) -> str:
+    """Append arguments to the command, before a trailing comment or ``&`` (a backgrounded loop body)."""
+    body, hash_, comment = command.partition(" #")
+    match = re.search(r"\s*&\s*(done.*)?$", body)
+    if match:
+        return body[: match.start()] + f" {extra}" + body[match.start() :] + (hash_ + comment)
+    return body.rstrip() + f" {extra}" + (f" #{comment}" if hash_ else "")
+
+
+def tiny(command: str) -> str:
+    """The command with its step counts, evaluations, trials and seeds made tiny; nothing else changes."""
+    command = INSTALL.sub("", command).strip()
+    if "sb3_hiro.train" in command or "sb3-hiro-train" in command:
+        for flag, value in (("-n", "300"), ("--eval-episodes", "1"), ("--n-evaluations", "1"), ("--n-trials", "1")):
+            command = _set(command, flag, value, add=flag == "-n")
+        command = _set(command, "--eval-freq", "150", add=False)
+        command = _set(command, "--max-total-trials", "2", add=False)
+        if " -params " in command:
+            command = command.replace(" -params ", f" -params {TINY_HYPERPARAMS} ", 1)
+        else:
+            command = _append(command, f"-params {TINY_HYPERPARAMS}")
+    elif "sb3_hiro.enjoy" in command or "sb3_hiro.record_video" in command:
+        command = _set(command, "-n", "100")
+    elif "benchmarks/learning.py" in command and "--plot-only" not in command:
+        for flag, value in (("--steps", "300"), ("--eval-freq", "150"), ("--eval-episodes", "1"), ("--seeds", "0")):
+            command = _set(command, flag, value)
+        command = _set(command, "--probe-trials", "1")
+        command = _set(command, "--best-episodes", "1")
+    elif "benchmarks/throughput.py" in command:
+        for flag, value in (("--steps", "200"), ("--warmup", "100"), ("--repeats", "1")):
+            command = _set(command, flag, value)
+    elif "benchmarks/env_throughput.py" in command:
+        for flag, value in (("--steps", "200"), ("--point-steps", "200"), ("--rounds", "1")):
+            command = _set(command, flag, value)
+    elif "benchmarks/probe_low_level.py" in command:
+        command = _set(command, "--trials", "2")
+        command = _set(command, "--clone", "20", add=False)
+    elif "benchmarks/plot_trajectories.py" in command:
+        command = _set(command, "--episodes", "1")
+    return command
+
+
+def test_tiny_shrinks_sizes_only() -> None:
+    assert tiny("python -m sb3_hiro.train --algo hiro --env AntMaze-v0 --eval-freq 50000 --eval-episodes 50") == (
+        f"python -m sb3_hiro.train --algo hiro --env AntMaze-v0 --eval-freq 150 --eval-episodes 1 -n 300 "
+        f"-params {TINY_HYPERPARAMS}"
+    )
+    assert tiny("python benchmarks/learning.py --algos hiro td3 --seeds 0 1 2 --steps 150000 --out results/x") == (
+        "python benchmarks/learning.py --algos hiro td3 --seeds 0 --steps 300 --out results/x --eval-freq 150 "
+        "--eval-episodes 1 --probe-trials 1 --best-episodes 1"
+    )
+    loop = "for i in 1 2; do python -m sb3_hiro.train --algo hiro --env PointMaze-v0 -optimize --n-trials 5 -n 200000 & done; wait"
+    assert tiny(loop) == (
+        "for i in 1 2; do python -m sb3_hiro.train --algo hiro --env PointMaze-v0 -optimize --n-trials 1 -n 300 "
+        f"-params {TINY_HYPERPARAMS} & done; wait"
+    )
+    assert "pip install" not in tiny(
+        'python -c "import torch" 2>/dev/null || pip install torch==2.13.0; pip install -e ".[zoo]" && python -m sb3_hiro.train --algo hiro --env PointMaze-v0 -n 20000'
+    )
+
+
+@pytest.mark.parametrize("doc", DOCS)
+def test_every_documented_command_runs(doc: str, tmp_path: Path) -> None:
+    commands = shell_commands((ROOT / doc).read_text())
+    for name in ("benchmarks", "hyperparams"):
+        (tmp_path / name).symlink_to(ROOT / name)
+    shutil.copyfile(ROOT / "sb3_hiro" / "hyperparams" / "hiro.yml", tmp_path / "my_hiro.yml")  # "your own file"
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    ran = 0
+    for command in commands:
+        if any(pattern in command for pattern in NOT_RUN):
+            continue
+        small = tiny(command)
+        if not small:
+            continue  # an install step only
+        result = subprocess.run(["bash", "-c", small], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+        assert result.returncode == 0, (
+            f"{doc}: `{command}`\nran as `{small}`\n{result.stdout[-3000:]}\n{result.stderr[-5000:]}"
+        )
+        ran += 1
+    assert ran > 0 or not commands
