@@ -103,7 +103,9 @@ def test_tiny_shrinks_sizes_only() -> None:
         "python benchmarks/learning.py --algos hiro td3 --seeds 0 --steps 300 --out results/x --eval-freq 150 "
         "--eval-episodes 1 --probe-trials 1 --best-episodes 1"
     )
-    loop = "for i in 1 2; do python -m sb3_hiro.train --algo hiro --env PointMaze-v0 -optimize --n-trials 5 -n 200000 & done; wait"
+    loop = (
+        "for i in 1 2; do python -m sb3_hiro.train --algo hiro --env PointMaze-v0 -optimize --n-trials 5 -n 200000 & done; wait"
+    )
     assert tiny(loop) == (
         "for i in 1 2; do python -m sb3_hiro.train --algo hiro --env PointMaze-v0 -optimize --n-trials 1 -n 300 "
         f"-params {TINY_HYPERPARAMS} & done; wait"
