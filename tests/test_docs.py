@@ -103,16 +103,14 @@ def test_tiny_shrinks_sizes_only() -> None:
         "python benchmarks/learning.py --algos hiro td3 --seeds 0 --steps 300 --out results/x --eval-freq 150 "
         "--eval-episodes 1 --probe-trials 1 --best-episodes 1"
     )
-    loop = (
-        "for i in 1 2; do python -m sb3_hiro.train --algo hiro --env PointMaze-v0 -optimize --n-trials 5 -n 200000 & done; wait"
-    )
+    train = "python -m sb3_hiro.train --algo hiro --env PointMaze-v0"
+    loop = f"for i in 1 2; do {train} -optimize --n-trials 5 -n 200000 & done; wait"
     assert tiny(loop) == (
         "for i in 1 2; do python -m sb3_hiro.train --algo hiro --env PointMaze-v0 -optimize --n-trials 1 -n 300 "
         f"-params {TINY_HYPERPARAMS} & done; wait"
     )
-    assert "pip install" not in tiny(
-        'python -c "import torch" 2>/dev/null || pip install torch==2.13.0; pip install -e ".[zoo]" && python -m sb3_hiro.train --algo hiro --env PointMaze-v0 -n 20000'
-    )
+    setup = 'python -c "import torch" 2>/dev/null || pip install torch==2.13.0; pip install -e ".[zoo]" && '
+    assert tiny(setup + train + " -n 20000") == f"{train} -n 300 -params {TINY_HYPERPARAMS}"
 
 
 @pytest.mark.parametrize("doc", DOCS)
