@@ -32,6 +32,7 @@ import rl_zoo3.hyperparams_opt
 import rl_zoo3.utils
 from gymnasium.envs.registration import load_env_creator
 from rl_zoo3.exp_manager import ExperimentManager
+from stable_baselines3.common.callbacks import EvalCallback
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_hiro.goals import GoalSpec
@@ -163,6 +164,37 @@ def prepare_study(storage: str, study_name: str | None) -> None:
         optuna.create_study(storage=storage, study_name=study_name, direction="maximize", load_if_exists=True)
 
 
+class HIROEvalCallback(EvalCallback):
+    """
+    SB3's ``EvalCallback`` that also logs, per evaluation, the any-step success
+    (``eval/any_step_success_rate``: ``is_success`` at some step of the episode, what HRAC and HIGL
+    report; laxer than the paper's final-step ``eval/success_rate``) and the final distance to the
+    target (``eval/final_distance``, from the env's ``info["distance"]``, where it has one).
+    """
+
+    def _on_step(self) -> bool:
+        if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+            self._reached: dict[int, bool] = {}
+            self._any_step_successes: list[float] = []
+            self._final_distances: list[float] = []
+        return super()._on_step()
+
+    def _log_success_callback(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
+        super()._log_success_callback(locals_, globals_)
+        info, env_index = locals_["info"], int(locals_.get("i", 0))
+        if not hasattr(self, "_reached"):
+            self._reached, self._any_step_successes, self._final_distances = {}, [], []
+        self._reached[env_index] = self._reached.get(env_index, False) or bool(info.get("is_success", False))
+        if locals_["done"]:
+            if "is_success" in info:
+                self._any_step_successes.append(float(self._reached[env_index]))
+                self.logger.record("eval/any_step_success_rate", float(np.mean(self._any_step_successes)))
+            if "distance" in info:
+                self._final_distances.append(float(info["distance"]))
+                self.logger.record("eval/final_distance", float(np.mean(self._final_distances)))
+            self._reached[env_index] = False
+
+
 class HIROExperimentManager(ExperimentManager):
     """
     rl-zoo3's ``ExperimentManager`` with HIRO's defaults (see the module docstring).
@@ -204,6 +236,12 @@ class HIROExperimentManager(ExperimentManager):
         if self.algo == ALGO and self._noise_units is not None:
             trial.set_user_attr("units", self._noise_units)
         return super().objective(trial)
+
+    def create_callbacks(self) -> None:
+        super().create_callbacks()
+        for callback in self.callbacks:
+            if type(callback) is EvalCallback:  # rl-zoo3's evaluation: with the any-step success and final distance
+                callback.__class__ = HIROEvalCallback
 
     def hyperparameters_optimization(self) -> None:
         if self.storage is not None:

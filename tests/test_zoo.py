@@ -96,6 +96,8 @@ def test_train_tensorboard_shows_both_levels(trained: tuple[Path, str]) -> None:
     tags = set(accumulator.Tags()["scalars"])
     expected = {
         "eval/success_rate",
+        "eval/any_step_success_rate",
+        "eval/final_distance",
         "train/low/critic_loss",
         "train/low/actor_loss",
         "train/high/critic_loss",
@@ -278,3 +280,20 @@ def test_non_editable_install_ships_hyperparams(tmp_path: Path) -> None:
     output = check(subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, env=env, capture_output=True, text=True))
     path, found = output.split()[-2:]
     assert Path(path).is_relative_to(target) and found == "True"
+
+
+def test_eval_callback_logs_any_step_success_and_final_distance() -> None:
+    from stable_baselines3.common.logger import configure
+
+    model = HIRO("MlpPolicy", DummyVecEnv([TinyPointEnv]), buffer_size=100, high_buffer_size=100)
+    model.set_logger(configure(None, [""]))
+    callback = zoo.HIROEvalCallback(DummyVecEnv([TinyPointEnv]), n_eval_episodes=2)
+    callback.init_callback(model)
+    # episode 1 reaches the target mid-way and leaves it; episode 2 ends on it
+    for info, done in [({"is_success": True, "distance": 0.1}, False), ({"is_success": False, "distance": 3.0}, True)]:
+        callback._log_success_callback({"info": info, "done": done, "i": 0}, {})
+    for info, done in [({"is_success": False, "distance": 2.0}, False), ({"is_success": True, "distance": 0.2}, True)]:
+        callback._log_success_callback({"info": info, "done": done, "i": 0}, {})
+    assert callback._is_success_buffer == [False, True]  # SB3's final-step success: 0.5
+    assert model.logger.name_to_value["eval/any_step_success_rate"] == 1.0
+    assert model.logger.name_to_value["eval/final_distance"] == pytest.approx(1.6)
