@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # PointMaze-v0, 150k steps, 3 seeds: the packaged HIRO entry beside each setting in which HRAC's
-# PyTorch HIRO differs from it, one change at a time (docs/RESULTS.md, "Settings of a peer HIRO").
+# PyTorch HIRO differs from it, one change at a time (docs/RESULTS.md, "PointMaze: the settings of a peer HIRO, one at a time").
 # Two runs at a time (one per core); the figure and summary are drawn once all have finished.
 #   bash benchmarks/peer_differences.sh [OUT]   (default results/peer_differences)
 set -euo pipefail

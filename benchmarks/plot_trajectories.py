@@ -5,7 +5,7 @@ high level proposed (the picture of the paper's Figure 4).
 Usage::
 
     python benchmarks/plot_trajectories.py --model results/pointmaze/models/hiro_seed0.zip \\
-        --env PointMaze-v0 --episodes 1 --out docs/figures/pointmaze_trajectory.png
+        --env PointMaze-v0 --episodes 1 --out results/pointmaze/trajectory.png
 
 The subgoals are drawn where the high level placed them (``s_t + g_t`` on x, y, the absolute
 position that the goal transition h keeps fixed), numbered in the order proposed.

@@ -76,8 +76,11 @@ def tiny(command: str) -> str:
     elif "sb3_hiro.enjoy" in command or "sb3_hiro.record_video" in command:
         command = _set(command, "-n", "100")
     elif "benchmarks/learning.py" in command and "--plot-only" not in command:
-        for flag, value in (("--steps", "300"), ("--eval-freq", "150"), ("--eval-episodes", "1"), ("--seeds", "0")):
+        for flag, value in (("--steps", "300"), ("--eval-freq", "300"), ("--eval-episodes", "1")):
             command = _set(command, flag, value)
+        seeds = re.search(r"--seeds((?:\s+\d+)+)", command)
+        if seeds and len(seeds.group(1).split()) > 3:  # up to 3 seeds stay (later commands may load their models)
+            command = command.replace(seeds.group(0), f"--seeds {seeds.group(1).split()[0]}", 1)
         command = _set(command, "--probe-trials", "1")
         command = _set(command, "--best-episodes", "1")
     elif "benchmarks/throughput.py" in command:
@@ -100,9 +103,10 @@ def test_tiny_shrinks_sizes_only() -> None:
         f"-params {TINY_HYPERPARAMS}"
     )
     assert tiny("python benchmarks/learning.py --algos hiro td3 --seeds 0 1 2 --steps 150000 --out results/x") == (
-        "python benchmarks/learning.py --algos hiro td3 --seeds 0 --steps 300 --out results/x --eval-freq 150 "
+        "python benchmarks/learning.py --algos hiro td3 --seeds 0 1 2 --steps 300 --out results/x --eval-freq 300 "
         "--eval-episodes 1 --probe-trials 1 --best-episodes 1"
     )
+    assert "--seeds 3 --steps 300" in tiny("python benchmarks/learning.py --seeds 3 4 5 6 --steps 9")
     train = "python -m sb3_hiro.train --algo hiro --env PointMaze-v0"
     loop = f"for i in 1 2; do {train} -optimize --n-trials 5 -n 200000 & done; wait"
     assert tiny(loop) == (

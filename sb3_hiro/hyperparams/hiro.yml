@@ -60,9 +60,10 @@ PointMaze-v0: &point
   gamma: 0.99
   exploration_noise: [0.3, 0.075]     # 30 % of the action half-range, per dim
   # target_policy_noise / target_noise_clip: the release's absolute 0.2 / 0.5 (HIRO's default), 80 % of
-  # the turn range; per dim [0.2, 0.05] / [0.5, 0.125] was no better on seed 0 (docs/RESULTS.md 3e)
+  # the turn range; per dim [0.2, 0.05] / [0.5, 0.125] was no better on seed 0
+  # (docs/RESULTS.md, "the release's high-level actor rate, and target noise per dim")
   # goal_half_range: the env's +-5; at +-2 (what c = 10 steps reach) the low level leaves 0.4 of a +-2
-  # move, not 0.7, but seed 0 did not succeed (docs/RESULTS.md 3f)
+  # move, not 0.7, but seed 0 did not succeed (docs/RESULTS.md, "goals within reach")
   high_exploration_noise: 1.0         # 20 % of the goal half-range
   reward_scale: 0.1
   correction: sampling
