@@ -152,6 +152,8 @@ def run(
     checkpoint: bool = False,
     resume: bool = False,
     best_episodes: int = 50,
+    diagnose: bool = False,
+    diagnose_region: tuple[float, float, float, float] | None = None,
 ) -> str:
     """
     One seed of one algorithm; returns the path of its CSV.
@@ -170,6 +172,12 @@ def run(
         smallest final distance; the earliest of equals) is kept as ``models/<row>_seed<k>_best.zip``
         and re-evaluated at the end on this many fresh episodes, into ``best/<row>_seed<k>.csv``
         (the paper's Table 1 reports the best policy of a run); 0: neither
+    :param diagnose: at each evaluation of a HIRO run, also write the high level's view from the
+        evaluation start and the correction of the latest windows
+        (:func:`sb3_hiro.diagnostics.high_level_snapshot`, :func:`~sb3_hiro.diagnostics.correction_snapshot`)
+        to ``diagnostics/<row>_seed<k>.csv``, one row per evaluation
+    :param diagnose_region: the x, y box (x_min, x_max, y_min, y_max) of window starts that the
+        correction's numbers are also given for (``region_*``)
     """
     if algo == "td3" and overrides:
         raise ValueError("--set applies to HIRO's rows only; run td3 in a command of its own")
@@ -246,6 +254,9 @@ def run(
     # wall time of the run, the stretches before a resume included
     start = time.time() - (float(resumed_rows[-1]["wall_s"]) if resumed_rows else 0.0)
     best_model = Path(out) / "models" / f"{name}_seed{seed}_best.zip"
+    diagnostics_path = Path(out) / "diagnostics" / f"{name}_seed{seed}.csv"
+    if diagnose and not resumed and diagnostics_path.exists():
+        diagnostics_path.unlink()  # a fresh run: fresh rows
     best: dict[str, Any] = {"score": None, "row": None}
     if resumed_rows and best_model.exists():
         for old in resumed_rows:
@@ -278,6 +289,8 @@ def run(
                 model.save(best_model)
             with open(path, "a", newline="") as f:
                 csv.DictWriter(f, fieldnames=fields).writerow(row)
+            if diagnose and algo != "td3" and model.representation is None:
+                write_diagnostics(model, env_id, row, diagnose_region, diagnostics_path)
             print(f"{name} seed {seed} step {step}: {row}", flush=True)
             if checkpoint:
                 saved.parent.mkdir(parents=True, exist_ok=True)
@@ -307,6 +320,26 @@ def run(
             Path(out) / "best" / f"{name}_seed{seed}.csv",
         )
     return str(path)
+
+
+def write_diagnostics(
+    model: Any, env_id: str, row: dict[str, Any], region: tuple[float, float, float, float] | None, path: Path
+) -> dict[str, Any]:
+    """One row of ``--diagnose``: the high level's view from the evaluation start and the correction now."""
+    from sb3_hiro.diagnostics import correction_snapshot, high_level_snapshot
+
+    diagnostics = {key: row[key] for key in ("algo", "seed", "step", "success_rate")}
+    diagnostics |= high_level_snapshot(model, env_id, seed=10_000 * (int(row["seed"]) + 1))
+    if model.high_replay_buffer.size() > 0:
+        diagnostics |= correction_snapshot(model, 1000, region)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    new_file = not path.exists()
+    with open(path, "a", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(diagnostics))
+        if new_file:
+            writer.writeheader()
+        writer.writerow(diagnostics)
+    return diagnostics
 
 
 def _score(row: dict[str, Any]) -> tuple[float, float]:
@@ -536,6 +569,20 @@ def main() -> None:
         help="fresh episodes on which the model of each run's best evaluation is re-evaluated at its end (the paper: "
         "50); 0: no best model",
     )
+    parser.add_argument(
+        "--diagnose",
+        action="store_true",
+        help="at each evaluation of a HIRO run, write the high level's view from the evaluation start and the "
+        "correction of the latest windows to <out>/diagnostics/<row>_seed<k>.csv",
+    )
+    parser.add_argument(
+        "--diagnose-region",
+        nargs=4,
+        type=float,
+        metavar=("X_MIN", "X_MAX", "Y_MIN", "Y_MAX"),
+        help="with --diagnose: the x, y box of window starts the correction is also reported for "
+        "(PointMaze's way round the wall: 6 10 2 10)",
+    )
     parser.add_argument("--plot-only", action="store_true")
     args = parser.parse_args()
     try:
@@ -573,6 +620,8 @@ def main() -> None:
                     args.checkpoint,
                     args.resume,
                     args.best_episodes,
+                    args.diagnose,
+                    tuple(args.diagnose_region) if args.diagnose_region else None,
                 )
                 for algo, seed in jobs
             ]

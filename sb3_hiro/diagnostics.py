@@ -292,3 +292,154 @@ def high_level_goal_saturation(model: HIRO, env_id: str, episodes: int = 2, thre
             start, done = False, terminated or truncated
     env.close()
     return float(np.mean(at_edge))
+
+
+#: the compass directions of :func:`high_level_snapshot`'s probe goals, in degrees (0: +x, 90: +y)
+PROBE_DIRECTIONS = (0, 45, 90, 135, 180, 225, 270, 315)
+
+
+def _high_q(model: HIRO, obs: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """min(Q1, Q2) of the high level's critic for raw observations and goals in goal units."""
+    import torch as th
+
+    with th.no_grad():
+        obs_t = th.as_tensor(model._network_obs(obs.astype(np.float32)), device=model.device)
+        goals_t = th.as_tensor((goals / model._goal_half_range).astype(np.float32), device=model.device)
+        q = th.cat(model.high_policy.critic(obs_t, goals_t), dim=1).min(dim=1).values
+    return q.cpu().numpy()
+
+
+def high_level_snapshot(model: HIRO, env_id: str, seed: int = 0) -> dict[str, float]:
+    """
+    What the high level proposes from the evaluation start state, what it thinks of it, and how the
+    low level follows, in one deterministic evaluation episode (``evaluate=True``).
+
+    From the start state ``s_0``: the first goal's x, y (``goal0_x``, ``goal0_y``), its value
+    ``min(Q1, Q2)(s_0, g_0)`` (``q_goal0``), and the value of probe goals at the full x, y half-range
+    in each of :data:`PROBE_DIRECTIONS` (``q_dir<deg>``, other goal dims 0), with the best of them
+    (``best_probe_dir``) and its margin over the proposal (``q_best_probe_minus_goal0``). Over the
+    episode's windows: the mean value of the proposed goals (``q_mean``), and the low level's
+    distance to its subgoal at each window's end over its distance at the start (``low_ratio_mean``;
+    ``low_ratio_first`` for the first window).
+
+    :param model: a HIRO model with raw goals whose first two dims are x, y
+    :param env_id: its task (a maze task: it takes ``evaluate=True``)
+    :param seed: seeds the episode
+    :return: the numbers above
+    """
+    if model.goal_representation != "raw" or model._goal_dim < 2:
+        raise ValueError("high_level_snapshot needs raw goals with x, y as their first two dims")
+    env = gym.make(env_id, evaluate=True)
+    obs, _ = env.reset(seed=seed)
+    obs = np.asarray(obs, dtype=np.float32)
+    row: dict[str, float] = {}
+    goal0 = model._high_level_goals(obs[None], explore=False, high_actor=model.high_policy.actor)[0]
+    row["goal0_x"], row["goal0_y"] = float(goal0[0]), float(goal0[1])
+    row["q_goal0"] = float(_high_q(model, obs[None], goal0[None])[0])
+    probes = np.zeros((len(PROBE_DIRECTIONS), model._goal_dim), dtype=np.float32)
+    angles = np.deg2rad(np.asarray(PROBE_DIRECTIONS, dtype=np.float64))
+    # the direction at the full half-range: a corner of the x, y box for the diagonals
+    unit = np.stack([np.cos(angles), np.sin(angles)], axis=-1)
+    unit /= np.abs(unit).max(axis=-1, keepdims=True)
+    probes[:, :2] = unit * model._goal_half_range[:2]
+    q_probes = _high_q(model, np.repeat(obs[None], len(probes), axis=0), probes)
+    for direction, q in zip(PROBE_DIRECTIONS, q_probes, strict=True):
+        row[f"q_dir{direction}"] = float(q)
+    row["best_probe_dir"] = float(PROBE_DIRECTIONS[int(np.argmax(q_probes))])
+    row["q_best_probe_minus_goal0"] = float(q_probes.max() - row["q_goal0"])
+
+    qs, ratios = [], []
+    state, start, done = None, True, False
+    window_start: np.ndarray | None = None
+    while not done:
+        action, state = model.predict(obs, state=state, episode_start=np.array([start]), deterministic=True)
+        subgoals, steps = state
+        if steps[0] == 1:  # a goal was set now: g = subgoal position - s_t
+            goal = subgoals[0] - model.low_input.goal_dims(obs)
+            qs.append(float(_high_q(model, obs[None], goal[None])[0]))
+            window_start = np.linalg.norm(goal[:2])
+        obs, _, terminated, truncated, _ = env.step(action)
+        obs = np.asarray(obs, dtype=np.float32)
+        start, done = False, terminated or truncated
+        if window_start is not None and (steps[0] == model.c or done):
+            left = np.linalg.norm((subgoals[0] - model.low_input.goal_dims(obs))[:2])
+            ratios.append(float(left / max(window_start, 1e-8)))
+            window_start = None
+    env.close()
+    row["q_mean"] = float(np.mean(qs))
+    row["low_ratio_first"] = ratios[0] if ratios else float("nan")
+    row["low_ratio_mean"] = float(np.mean(ratios)) if ratios else float("nan")
+    return row
+
+
+def correction_snapshot(
+    model: HIRO, n_windows: int = 1000, region: tuple[float, float, float, float] | None = None
+) -> dict[str, float]:
+    """
+    How the off-policy correction relabels the high level's most recent windows now.
+
+    Runs the model's correction (:meth:`HierarchicalReplayBuffer.relabel`, with the current low-level
+    actor) on the ``n_windows`` windows stored last, and reports the share that keep their original
+    goal (``original_goal_rate``), that take the achieved change ``s_{t+c} - s_t``
+    (``achieved_change_rate``), the mean distance between the stored and the chosen goal
+    (``mean_shift``) and the mean score of eq. (5) of the original goal and of the chosen one
+    (``score_original``, ``score_chosen``: 0 where the low level's actor reproduces the stored
+    actions). With ``region`` (x_min, x_max, y_min, y_max), the same numbers for the windows that
+    start inside it (``region_*``, and their count ``region_windows``), e.g. the windows on the way
+    round a maze's wall.
+
+    :param model: a HIRO model with the sampling correction
+    :param n_windows: how many of the latest windows
+    :param region: an x, y box of window starts to report apart (None: none)
+    :return: the numbers above (NaN where no window is there)
+    """
+    import torch as th
+
+    from sb3_hiro.correction import candidate_log_probs, correction_candidates
+
+    buffer = model.high_replay_buffer
+    size = buffer.size()
+    if size == 0:
+        raise ValueError("correction_snapshot: the high-level replay buffer is empty")
+    count = min(n_windows, size)
+    latest = (buffer.pos - 1 - np.arange(count)) % (buffer.buffer_size if buffer.full else max(buffer.pos, 1))
+    windows = buffer._get_windows(latest, model._vec_normalize_env)
+    half_range = th.as_tensor(model._goal_half_range, device=model.device)
+    achieved = windows.final_goal_dims - windows.state_goal_dims[:, 0]
+    with th.no_grad():
+        candidates = correction_candidates(
+            windows.goals, achieved, half_range, model.n_correction_samples, model.correction_std_scale
+        )
+        scores = candidate_log_probs(
+            model.policy.actor,
+            windows.low_states,
+            windows.state_goal_dims,
+            windows.window_actions,
+            windows.window_lengths,
+            candidates,
+        )
+    best = scores.argmax(dim=0)
+    chosen = candidates[best, th.arange(count)]
+    starts = buffer.observations[latest, 0][:, list(model.low_input.goal_indices[:2])]
+
+    def summary(mask: np.ndarray, prefix: str = "") -> dict[str, float]:
+        if not mask.any():
+            return {f"{prefix}{key}": float("nan") for key in ("original_goal_rate", "achieved_change_rate", "mean_shift")} | {
+                f"{prefix}score_original": float("nan"),
+                f"{prefix}score_chosen": float("nan"),
+            }
+        m = th.as_tensor(mask, device=best.device)
+        return {
+            f"{prefix}original_goal_rate": float((best[m] == 0).float().mean()),
+            f"{prefix}achieved_change_rate": float((best[m] == 1).float().mean()),
+            f"{prefix}mean_shift": float((chosen[m] - windows.goals[m]).norm(dim=-1).mean()),
+            f"{prefix}score_original": float(scores[0, m].mean()),
+            f"{prefix}score_chosen": float(scores.max(dim=0).values[m].mean()),
+        }
+
+    row = summary(np.ones(count, dtype=bool))
+    if region is not None:
+        x_min, x_max, y_min, y_max = region
+        inside = (starts[:, 0] >= x_min) & (starts[:, 0] <= x_max) & (starts[:, 1] >= y_min) & (starts[:, 1] <= y_max)
+        row |= summary(inside, "region_") | {"region_windows": float(inside.sum())}
+    return row

@@ -154,3 +154,25 @@ def test_the_best_is_the_highest_success_then_the_smallest_distance(learning: Mo
         {"success_rate": "0.0", "final_distance": "0.5"},
     ]
     assert max(rows, key=learning._score) is rows[1]
+
+
+def test_diagnose_writes_one_row_per_evaluation(learning: ModuleType, tmp_path: Path) -> None:
+    import csv
+
+    learning.run(
+        "hiro",
+        "PointMaze-v0",
+        0,
+        200,
+        100,
+        1,
+        str(tmp_path),
+        probe_trials=0,
+        best_episodes=0,
+        diagnose=True,
+        diagnose_region=(6.0, 10.0, 2.0, 10.0),
+    )
+    with open(tmp_path / "diagnostics" / "hiro_seed0.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(row["step"]) for row in rows] == [100, 200]
+    assert {"q_goal0", "best_probe_dir", "low_ratio_mean", "region_windows"} <= set(rows[0])

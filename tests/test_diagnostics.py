@@ -152,3 +152,32 @@ def test_ant_goal_groups_cover_the_full_goal_once() -> None:
     model = HIRO("MlpPolicy", "AntMaze-v0", goal_space="full", buffer_size=100, high_buffer_size=100)
     indices = sorted(i for group in ANT_GOAL_GROUPS.values() for i in group)
     assert indices == list(range(len(model._goal_half_range))) == list(range(15))
+
+
+def test_high_level_snapshot_reads_the_proposal_and_the_probe_directions() -> None:
+    from sb3_hiro.diagnostics import PROBE_DIRECTIONS, high_level_snapshot
+
+    model = _point_model()
+    row = high_level_snapshot(model, "PointMaze-v0", seed=3)
+    assert {f"q_dir{d}" for d in PROBE_DIRECTIONS} <= set(row)
+    qs = [row[f"q_dir{d}"] for d in PROBE_DIRECTIONS]
+    assert row["best_probe_dir"] == PROBE_DIRECTIONS[int(np.argmax(qs))]
+    assert row["q_best_probe_minus_goal0"] == pytest.approx(max(qs) - row["q_goal0"])
+    assert abs(row["goal0_x"]) <= 5.0 and abs(row["goal0_y"]) <= 5.0
+    assert np.isfinite(row["low_ratio_first"]) and np.isfinite(row["low_ratio_mean"])
+    assert row == high_level_snapshot(model, "PointMaze-v0", seed=3)  # deterministic
+
+
+def test_correction_snapshot_on_a_region_and_on_all_windows() -> None:
+    from sb3_hiro.diagnostics import correction_snapshot
+
+    model = _point_model(learning_starts=100)
+    model.learn(600)
+    everything = correction_snapshot(model, 1000, region=(-100.0, 100.0, -100.0, 100.0))
+    assert everything["region_windows"] == model.high_replay_buffer.size()
+    assert everything["original_goal_rate"] == pytest.approx(everything["region_original_goal_rate"])
+    assert everything["score_chosen"] >= everything["score_original"]
+    nowhere = correction_snapshot(model, 10, region=(1e3, 1e3 + 1, 0.0, 1.0))
+    assert nowhere["region_windows"] == 0 and np.isnan(nowhere["region_mean_shift"])
+    with pytest.raises(ValueError, match="empty"):
+        correction_snapshot(_point_model())
