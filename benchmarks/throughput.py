@@ -105,13 +105,10 @@ def hiro_breakdown(env_id: str, warmup: int, steps: int, seed: int) -> dict[str,
     env = model.get_env()
     assert env is not None
     env.step = timers.wrap("env step", env.step)  # type: ignore[method-assign]
-    update = model._td3_update
-
-    def timed_update(policy, *args, **kwargs):
-        name = "low-level update" if policy is model.policy else "high-level update (without correction)"
-        return timers.wrap(name, update)(policy, *args, **kwargs)
-
-    model._td3_update = timed_update  # type: ignore[method-assign]
+    model.low_learner.update = timers.wrap("low-level update", model.low_learner.update)  # type: ignore[method-assign]
+    model.high_learner.update = timers.wrap(  # type: ignore[method-assign]
+        "high-level update (without correction)", model.high_learner.update
+    )
     buffer = model.high_replay_buffer
     buffer.sample_windows = timers.wrap("high-level sample", buffer.sample_windows)  # type: ignore[method-assign]
     model.replay_buffer.sample = timers.wrap("low-level sample", model.replay_buffer.sample)  # type: ignore[method-assign]

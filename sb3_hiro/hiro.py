@@ -27,10 +27,9 @@ from stable_baselines3.common.type_aliases import (
     Schedule,
     TrainFreq,
 )
-from stable_baselines3.common.utils import FloatSchedule, is_vectorized_observation, polyak_update, should_collect_more_steps
+from stable_baselines3.common.utils import FloatSchedule, is_vectorized_observation, should_collect_more_steps
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from stable_baselines3.td3.policies import TD3Policy
-from torch.nn import functional as F
 
 from sb3_hiro import representation as goal_representations
 from sb3_hiro import variants
@@ -38,10 +37,9 @@ from sb3_hiro.buffers import HierarchicalReplayBuffer
 from sb3_hiro.correction import CORRECTIONS
 from sb3_hiro.goals import INTRINSIC_REWARDS, ArrayT, GoalSpec, LowLevelInput, goal_transition
 from sb3_hiro.policies import MlpPolicy
+from sb3_hiro.td3_learner import CRITIC_LOSSES, TD3Learner, td3_update
 
 SelfHIRO = TypeVar("SelfHIRO", bound="HIRO")
-
-CRITIC_LOSSES = ("huber", "mse")
 
 
 def _per_dim(value: Any, dims: int) -> np.ndarray | None:
@@ -514,22 +512,11 @@ class HIRO(OffPolicyAlgorithm):
             self.observation_space, self.goal_action_space, FloatSchedule(high_lr), **high_policy_kwargs
         ).to(self.device)
 
-        # learning-rate schedules: (optimizer, schedule) of each actor and critic
-        high_actor_lr = self.actor_learning_rate if self.high_actor_learning_rate is None else self.high_actor_learning_rate
-        self._lr_schedules = [
-            (self.policy.critic.optimizer, self.lr_schedule),
-            (self.policy.actor.optimizer, FloatSchedule(self.actor_learning_rate)),
-            (self.high_policy.critic.optimizer, FloatSchedule(high_lr)),
-            (self.high_policy.actor.optimizer, FloatSchedule(high_actor_lr)),
-        ]
-        for critic in (self.policy.critic, self.high_policy.critic):
-            for group in critic.optimizer.param_groups:
-                group["weight_decay"] = float(self.critic_weight_decay)
+        # the learned representation's learning-rate schedule (both levels' are in their learners, below)
+        self._representation_schedule: Schedule | None = None
         if self.representation is not None:
             assert self.representation.optimizer is not None
-            phi_lr = self.representation.optimizer.param_groups[0]["lr"]
-            self._lr_schedules.append((self.representation.optimizer, FloatSchedule(phi_lr)))
-        self._apply_learning_rates(1.0)
+            self._representation_schedule = FloatSchedule(self.representation.optimizer.param_groups[0]["lr"])
 
         if self.replay_buffer_class is None and self.representation is not None:
             self.replay_buffer_class = goal_representations.RepresentationReplayBuffer
@@ -615,16 +602,30 @@ class HIRO(OffPolicyAlgorithm):
             value = getattr(self, name)
             if value is None:
                 value = getattr(self, name.removeprefix("high_"))
-            return _noise_vector(name, value, half[level].shape[0], units[level]) / half[level]
+            return _noise_vector(name, value, half[level].shape[0], units[level])
 
-        self._target_noise = {
-            level: tuple(
-                th.as_tensor(noise(prefix + name, level), device=self.device)
-                for name in ("target_policy_noise", "target_noise_clip")
+        # each level's TD3 learner: its updates, learning rates, critic weight decay and exploration noise
+        high_lr = self.learning_rate if self.high_learning_rate is None else self.high_learning_rate
+        high_actor_lr = self.actor_learning_rate if self.high_actor_learning_rate is None else self.high_actor_learning_rate
+        self.low_learner, self.high_learner = (
+            TD3Learner(
+                policy,
+                half[level],
+                noise(prefix + "target_policy_noise", level),
+                noise(prefix + "target_noise_clip", level),
+                noise(prefix + "exploration_noise", level),
+                learning_rate=critic_lr,
+                actor_learning_rate=FloatSchedule(actor_lr),
+                tau=self.tau,
+                critic_loss=self.critic_loss,
+                critic_weight_decay=float(self.critic_weight_decay),
             )
-            for level, prefix in (("low", ""), ("high", "high_"))
-        }
-        self._exploration_std = {"low": noise("exploration_noise", "low"), "high": noise("high_exploration_noise", "high")}
+            for policy, level, prefix, critic_lr, actor_lr in (
+                (self.policy, "low", "", self.lr_schedule, self.actor_learning_rate),
+                (self.high_policy, "high", "high_", FloatSchedule(high_lr), high_actor_lr),
+            )
+        )
+        self._apply_learning_rates(1.0)
         self._rollout_state: dict[str, np.ndarray] | None = None
 
     # ------------------------------------------------------------------ VecNormalize
@@ -709,10 +710,23 @@ class HIRO(OffPolicyAlgorithm):
                 for src, dst in zip(source.parameters(), target.parameters(), strict=True):
                     dst.copy_(src)
 
+    @property
+    def _target_noise(self) -> dict[str, tuple[th.Tensor, th.Tensor]]:
+        """Each level's target policy smoothing noise (std, clip) in the [-1, 1] units of its actor."""
+        return {"low": self.low_learner.target_noise, "high": self.high_learner.target_noise}
+
+    @property
+    def _exploration_std(self) -> dict[str, np.ndarray]:
+        """Each level's exploration noise std in the [-1, 1] units of its actor."""
+        return {"low": self.low_learner.exploration_std, "high": self.high_learner.exploration_std}
+
     def _apply_learning_rates(self, progress_remaining: float) -> None:
-        for optimizer, schedule in self._lr_schedules:
-            for group in optimizer.param_groups:
-                group["lr"] = schedule(progress_remaining)
+        self.low_learner.apply_learning_rates(progress_remaining)
+        self.high_learner.apply_learning_rates(progress_remaining)
+        if self.representation is not None and self._representation_schedule is not None:
+            assert self.representation.optimizer is not None
+            for group in self.representation.optimizer.param_groups:
+                group["lr"] = self._representation_schedule(progress_remaining)
 
     def _set_training_mode(self, mode: bool) -> None:
         # nn.Module.train() walks every submodule (about 1 ms per env step for both levels): only
@@ -727,7 +741,7 @@ class HIRO(OffPolicyAlgorithm):
         with th.no_grad():
             scaled = high_actor(th.as_tensor(self._network_obs(obs), device=self.device)).cpu().numpy()
         if explore:
-            scaled = np.clip(scaled + np.random.normal(size=scaled.shape) * self._exploration_std["high"], -1.0, 1.0)
+            scaled = self.high_learner.explore(scaled)
         return (scaled * self._goal_half_range).astype(np.float32)
 
     def _low_level_actions(self, low_obs: np.ndarray, explore: bool) -> np.ndarray:
@@ -735,7 +749,7 @@ class HIRO(OffPolicyAlgorithm):
         with th.no_grad():
             scaled = self.policy.actor(th.as_tensor(self._network_low_obs(low_obs), device=self.device)).cpu().numpy()
         if explore:
-            scaled = np.clip(scaled + np.random.normal(size=scaled.shape) * self._exploration_std["low"], -1.0, 1.0)
+            scaled = self.low_learner.explore(scaled)
         return scaled.astype(np.float32)
 
     def _hierarchy_step(
@@ -1024,42 +1038,18 @@ class HIRO(OffPolicyAlgorithm):
         generator: th.Generator | None = None,
     ) -> tuple[float, float | None]:
         """
-        One TD3 update (Fujimoto et al., 2018) of either level: twin critics, clipped target policy
-        smoothing, delayed actor and target updates.
+        One TD3 update of ``policy`` with this model's ``tau`` and ``critic_loss``
+        (:func:`sb3_hiro.td3_learner.td3_update`; training goes through each level's learner).
 
         :param policy: the level's TD3 policy
         :param data: a minibatch (actions scaled to [-1, 1])
         :param gamma: the level's discount
         :param target_noise: std and clip of the target policy smoothing noise, per action dim, in [-1, 1] units
-        :param update_actor: also update the actor and the target networks (every ``policy_delay``)
+        :param update_actor: also update the actor and the target networks
         :param generator: random generator of the target policy noise (default: torch's global one)
         :return: critic loss, actor loss (None if not updated)
         """
-        with th.no_grad():
-            noise = th.randn(data.actions.shape, generator=generator, device=data.actions.device)
-            std, clip = target_noise
-            noise = th.maximum(th.minimum(noise * std, clip), -clip)
-            next_actions = (policy.actor_target(data.next_observations) + noise).clamp(-1, 1)
-            next_q = th.cat(policy.critic_target(data.next_observations, next_actions), dim=1)
-            next_q, _ = th.min(next_q, dim=1, keepdim=True)
-            target_q = data.rewards + (1 - data.dones) * gamma * next_q
-        current_q = policy.critic(data.observations, data.actions)
-        loss_fn = F.smooth_l1_loss if self.critic_loss == "huber" else F.mse_loss
-        critic_loss = sum(loss_fn(q, target_q) for q in current_q)
-        assert isinstance(critic_loss, th.Tensor)
-        policy.critic.optimizer.zero_grad(set_to_none=True)
-        critic_loss.backward()
-        policy.critic.optimizer.step()
-        actor_loss_value = None
-        if update_actor:
-            actor_loss = -policy.critic.q1_forward(data.observations, policy.actor(data.observations)).mean()
-            policy.actor.optimizer.zero_grad(set_to_none=True)
-            actor_loss.backward()
-            policy.actor.optimizer.step()
-            polyak_update(policy.critic.parameters(), policy.critic_target.parameters(), self.tau)
-            polyak_update(policy.actor.parameters(), policy.actor_target.parameters(), self.tau)
-            actor_loss_value = actor_loss.item()
-        return critic_loss.item(), actor_loss_value
+        return td3_update(policy, data, gamma, target_noise, update_actor, self.tau, self.critic_loss, generator)
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
         self._set_training_mode(True)
@@ -1077,9 +1067,7 @@ class HIRO(OffPolicyAlgorithm):
                 )
             if self.representation is not None:
                 data = self._train_representation(data)
-            critic_loss, actor_loss = self._td3_update(
-                self.policy, data, self.gamma, self._target_noise["low"], self._n_updates % self.policy_delay == 0
-            )
+            critic_loss, actor_loss = self.low_learner.update(data, self.gamma, self._n_updates % self.policy_delay == 0)
             self.logger.record_mean("train/low/critic_loss", critic_loss)
             if actor_loss is not None:
                 self.logger.record_mean("train/low/actor_loss", actor_loss)
@@ -1117,7 +1105,7 @@ class HIRO(OffPolicyAlgorithm):
             self._intrinsic_reward,
             self.gamma,
             noise,
-            F.smooth_l1_loss if self.critic_loss == "huber" else F.mse_loss,
+            CRITIC_LOSSES[self.critic_loss],
         )
         self.logger.record_mean("train/representation_loss", loss)
         return data
@@ -1149,9 +1137,7 @@ class HIRO(OffPolicyAlgorithm):
         for i, batch in enumerate(windows):
             data, correction_stats = self.high_replay_buffer.relabel(batch, self._correction_actor, self._high_generator)
             update_actor = (first_update + i + 1) % self.policy_delay == 0
-            critic_loss, actor_loss = self._td3_update(
-                self.high_policy, data, gamma, self._target_noise["high"], update_actor, generator=self._high_generator
-            )
+            critic_loss, actor_loss = self.high_learner.update(data, gamma, update_actor, generator=self._high_generator)
             step_stats = {"train/high/critic_loss": critic_loss}
             if actor_loss is not None:
                 step_stats["train/high/actor_loss"] = actor_loss
@@ -1241,9 +1227,9 @@ class HIRO(OffPolicyAlgorithm):
             "high_policy",
             "high_replay_buffer",
             "low_input",
-            "_lr_schedules",
-            "_target_noise",
-            "_exploration_std",
+            "low_learner",
+            "high_learner",
+            "_representation_schedule",
             "_rollout_state",
             "_high_job",
             "_high_executor",

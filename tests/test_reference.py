@@ -17,9 +17,9 @@ import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 
 sys.path.insert(0, str(Path(__file__).parent))
-from tiny_env import TinyPointEnv  # noqa: E402
+from tiny_env import TinyPointEnv
 
-from sb3_hiro import HIRO  # noqa: E402
+from sb3_hiro import HIRO
 
 REFERENCE = Path(__file__).parent / "data" / "reference_params.npz"
 SETTINGS = {

@@ -1,0 +1,151 @@
+"""
+The TD3 learner of one level of the hierarchy (Fujimoto et al., 2018), used by both levels of HIRO.
+
+It holds what makes an SB3 ``TD3Policy`` learn: the update (twin critics, clipped target policy
+smoothing, delayed actor and target updates), the optimisers' learning-rate schedules and weight
+decay, and the Gaussian exploration noise, with every noise given in the level's own units (env
+action units for the low level, goal units for the high level) and applied in the ``[-1, 1]``
+units of its actor. The policy itself stays SB3's: ``model.policy`` and ``model.high_policy`` are
+``TD3Policy`` instances, saved and loaded as any SB3 policy.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.type_aliases import ReplayBufferSamples, Schedule
+from stable_baselines3.common.utils import polyak_update
+from stable_baselines3.td3.policies import TD3Policy
+from torch.nn import functional as F
+
+#: the critic losses: the release's Huber (delta 1) and SB3's TD3 mean squared error
+CRITIC_LOSSES: dict[str, Callable[[th.Tensor, th.Tensor], th.Tensor]] = {"huber": F.smooth_l1_loss, "mse": F.mse_loss}
+
+
+def td3_update(
+    policy: TD3Policy,
+    data: ReplayBufferSamples,
+    gamma: float,
+    target_noise: tuple[th.Tensor, th.Tensor],
+    update_actor: bool,
+    tau: float,
+    critic_loss: str = "huber",
+    generator: th.Generator | None = None,
+) -> tuple[float, float | None]:
+    """
+    One TD3 update of a policy: twin critics, clipped target policy smoothing, delayed actor and
+    target updates.
+
+    :param policy: the level's TD3 policy
+    :param data: a minibatch (actions scaled to [-1, 1])
+    :param gamma: the discount
+    :param target_noise: std and clip of the target policy smoothing noise, per action dim, in [-1, 1] units
+    :param update_actor: also update the actor and the target networks (every ``policy_delay`` critic updates)
+    :param tau: the soft update coefficient of the target networks
+    :param critic_loss: ``"huber"`` or ``"mse"``
+    :param generator: random generator of the target policy noise (default: torch's global one)
+    :return: critic loss, actor loss (None if not updated)
+    """
+    with th.no_grad():
+        noise = th.randn(data.actions.shape, generator=generator, device=data.actions.device)
+        std, clip = target_noise
+        noise = th.maximum(th.minimum(noise * std, clip), -clip)
+        next_actions = (policy.actor_target(data.next_observations) + noise).clamp(-1, 1)
+        next_q = th.cat(policy.critic_target(data.next_observations, next_actions), dim=1)
+        next_q, _ = th.min(next_q, dim=1, keepdim=True)
+        target_q = data.rewards + (1 - data.dones) * gamma * next_q
+    current_q = policy.critic(data.observations, data.actions)
+    loss_fn = CRITIC_LOSSES[critic_loss]
+    loss = sum(loss_fn(q, target_q) for q in current_q)
+    assert isinstance(loss, th.Tensor)
+    policy.critic.optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    policy.critic.optimizer.step()
+    actor_loss_value = None
+    if update_actor:
+        actor_loss = -policy.critic.q1_forward(data.observations, policy.actor(data.observations)).mean()
+        policy.actor.optimizer.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        policy.actor.optimizer.step()
+        polyak_update(policy.critic.parameters(), policy.critic_target.parameters(), tau)
+        polyak_update(policy.actor.parameters(), policy.actor_target.parameters(), tau)
+        actor_loss_value = actor_loss.item()
+    return loss.item(), actor_loss_value
+
+
+class TD3Learner:
+    """
+    One level's TD3: its policy's update, learning-rate schedules, critic weight decay and
+    exploration noise.
+
+    :param policy: the level's SB3 ``TD3Policy`` (its actor ends in a tanh: actions in [-1, 1])
+    :param half_range: the half-range of the level's actions in its own units (env action units,
+        or goal units), one value per action dim
+    :param target_policy_noise: std of the target policy smoothing noise, in the level's units, per dim
+    :param target_noise_clip: its clip, in the level's units, per dim
+    :param exploration_noise: std of the Gaussian exploration noise, in the level's units, per dim
+    :param learning_rate: the critic's learning-rate schedule
+    :param actor_learning_rate: the actor's learning-rate schedule
+    :param tau: the soft update coefficient of the target networks
+    :param critic_loss: ``"huber"`` (the release, delta 1) or ``"mse"``
+    :param critic_weight_decay: L2 weight decay of the critic's optimiser (the actor has none)
+    """
+
+    def __init__(
+        self,
+        policy: TD3Policy,
+        half_range: np.ndarray,
+        target_policy_noise: np.ndarray,
+        target_noise_clip: np.ndarray,
+        exploration_noise: np.ndarray,
+        learning_rate: Schedule,
+        actor_learning_rate: Schedule,
+        tau: float,
+        critic_loss: str = "huber",
+        critic_weight_decay: float = 0.0,
+    ) -> None:
+        if critic_loss not in CRITIC_LOSSES:
+            raise ValueError(f"Unknown critic_loss={critic_loss!r}; allowed values are {list(CRITIC_LOSSES)}")
+        self.policy = policy
+        self.half_range = np.asarray(half_range, dtype=np.float32)
+        device = policy.device
+        #: the target policy smoothing noise's std and clip, in the actor's [-1, 1] units
+        self.target_noise = (
+            th.as_tensor(np.asarray(target_policy_noise, dtype=np.float32) / self.half_range, device=device),
+            th.as_tensor(np.asarray(target_noise_clip, dtype=np.float32) / self.half_range, device=device),
+        )
+        #: the exploration noise's std, in the actor's [-1, 1] units
+        self.exploration_std = np.asarray(exploration_noise, dtype=np.float32) / self.half_range
+        self.tau = tau
+        self.critic_loss = critic_loss
+        self.schedules = [(policy.critic.optimizer, learning_rate), (policy.actor.optimizer, actor_learning_rate)]
+        for group in policy.critic.optimizer.param_groups:
+            group["weight_decay"] = float(critic_weight_decay)
+        self.apply_learning_rates(1.0)
+
+    def apply_learning_rates(self, progress_remaining: float) -> None:
+        """Set both optimisers' learning rates from their schedules (SB3's ``progress_remaining``: 1 to 0)."""
+        for optimizer, schedule in self.schedules:
+            for group in optimizer.param_groups:
+                group["lr"] = schedule(progress_remaining)
+
+    def explore(self, scaled_actions: np.ndarray) -> np.ndarray:
+        """Actions in [-1, 1] with the Gaussian exploration noise added (numpy's global generator), clipped."""
+        noise = np.random.normal(size=scaled_actions.shape) * self.exploration_std
+        return np.clip(scaled_actions + noise, -1.0, 1.0)
+
+    def update(
+        self, data: ReplayBufferSamples, gamma: float, update_actor: bool, generator: th.Generator | None = None
+    ) -> tuple[float, float | None]:
+        """
+        One TD3 update of the level's policy (:func:`td3_update`).
+
+        :param data: a minibatch (actions scaled to [-1, 1])
+        :param gamma: the level's discount
+        :param update_actor: also update the actor and the target networks
+        :param generator: random generator of the target policy noise (default: torch's global one)
+        :return: critic loss, actor loss (None if not updated)
+        """
+        return td3_update(self.policy, data, gamma, self.target_noise, update_actor, self.tau, self.critic_loss, generator)
