@@ -15,7 +15,7 @@ VARIANTS=(
   "_timeout_terminal handle_timeout_termination=False"
   "_critic_wd1e-4 critic_weight_decay=1e-4"
   "_12_candidates n_correction_samples=10"
-  "_burst train_freq=(1,'episode') gradient_steps=-1"
+  "_burst \"train_freq=(1,'episode')\" gradient_steps=-1"
 )
 jobs=()
 for seed in $SEEDS; do
@@ -28,5 +28,5 @@ for seed in $SEEDS; do
     fi
   done
 done
-printf '%s\n' "${jobs[@]}" | xargs -P "${PARALLEL:-2}" -I{} bash -c '{}'
+printf '%s\n' "${jobs[@]}" | xargs -d '\n' -n 1 -P "${PARALLEL:-2}" bash -c
 python benchmarks/learning.py --env PointMaze-v0 --out "$OUT" --plot-only
