@@ -1,5 +1,13 @@
 """
-rl-zoo3 integration: ``--algo hiro`` for rl-zoo3's own train, enjoy and record_video.
+rl-zoo3 integration: ``--algo hiro`` through ``python -m sb3_hiro.train``, ``sb3_hiro.enjoy`` and
+``sb3_hiro.record_video``.
+
+rl-zoo3's own scripts (``python -m rl_zoo3.train``, ...) check ``--algo`` against their built-in
+table while parsing their flags, before any plugin could be imported, so they refuse ``--algo
+hiro``. The entry points here are rl-zoo3's scripts with HIRO added to that table first (the
+pattern of rl-zoo3's own ``train_sbx.py``), and take every rl-zoo3 flag. In a checkout of
+rl-baselines3-zoo, a script of two lines, ``from sb3_hiro.train import main`` and ``main()``,
+gives ``--algo hiro`` there too.
 
 rl-zoo3 2.9 has no plugin hook, so :func:`register` adds HIRO to its tables
 (``rl_zoo3.utils.ALGOS``, ``rl_zoo3.hyperparams_opt.HYPERPARAMS_SAMPLER`` and
@@ -13,7 +21,8 @@ rl-zoo3 2.9 has no plugin hook, so :func:`register` adds HIRO to its tables
   so that several ``--optimize`` workers share one study by default.
 
 The entry points :mod:`sb3_hiro.train`, :mod:`sb3_hiro.enjoy` and :mod:`sb3_hiro.record_video`
-call :func:`register` and then hand over to rl-zoo3; all flags are rl-zoo3's own.
+call :func:`register` and then hand over to rl-zoo3; all flags are rl-zoo3's own. The evaluation
+also logs the any-step success and the final distance (:class:`HIROEvalCallback`).
 """
 
 from __future__ import annotations

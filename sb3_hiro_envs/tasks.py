@@ -1,4 +1,4 @@
-"""The navigation tasks of HIRO: target distributions, reward and success (REFERENCE.md section 3).
+"""The navigation tasks of HIRO: target distributions, reward and success, as in the authors' release.
 
 Numbers are given for the ant (cell size 8). For an agent with another cell size (the point: 4) every
 target, target range and the success distance are scaled by ``cell_size / 8`` with :meth:`NavigationTask.scaled`.
