@@ -303,7 +303,7 @@ def _high_q(model: HIRO, obs: np.ndarray, goals: np.ndarray) -> np.ndarray:
     import torch as th
 
     with th.no_grad():
-        obs_t = th.as_tensor(model._network_obs(obs.astype(np.float32)), device=model.device)
+        obs_t = model._high_input(obs.astype(np.float32))
         goals_t = th.as_tensor((goals / model._goal_half_range).astype(np.float32), device=model.device)
         q = th.cat(model.high_policy.critic(obs_t, goals_t), dim=1).min(dim=1).values
     return q.cpu().numpy()

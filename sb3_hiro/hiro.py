@@ -10,6 +10,7 @@ from collections.abc import Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, ClassVar, TypeVar
 
+import gymnasium as gym
 import numpy as np
 import torch as th
 from gymnasium import spaces
@@ -35,8 +36,9 @@ from sb3_hiro import representation as goal_representations
 from sb3_hiro import variants
 from sb3_hiro.buffers import HierarchicalReplayBuffer
 from sb3_hiro.correction import CORRECTIONS
+from sb3_hiro.dict_obs import DictLayout, SuccessInfo, check_goal_keys, dict_goal_spec, env_dict_goal_spec
 from sb3_hiro.goals import INTRINSIC_REWARDS, ArrayT, GoalSpec, LowLevelInput, goal_transition
-from sb3_hiro.policies import MlpPolicy
+from sb3_hiro.policies import MlpPolicy, MultiInputPolicy
 from sb3_hiro.td3_learner import CRITIC_LOSSES, TD3Learner, td3_update
 
 SelfHIRO = TypeVar("SelfHIRO", bound="HIRO")
@@ -229,7 +231,7 @@ class HIRO(OffPolicyAlgorithm):
     :param _init_setup_model: whether to build the networks at creation
     """
 
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy}
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"MlpPolicy": MlpPolicy, "MultiInputPolicy": MultiInputPolicy}
     policy: TD3Policy
     high_policy: TD3Policy
     replay_buffer: ReplayBuffer
@@ -295,6 +297,12 @@ class HIRO(OffPolicyAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ):
+        if isinstance(env, str):
+            # SB3 would make it plainly; a goal-conditioned Dict env (Gymnasium-Robotics) also gets its
+            # info["success"] reported as the info["is_success"] that SB3's evaluation reads
+            made = gym.make(env)
+            env = SuccessInfo(made) if isinstance(made.observation_space, spaces.Dict) else made
+        self._dict_layout: DictLayout | None = None
         super().__init__(
             policy,
             env,
@@ -368,13 +376,24 @@ class HIRO(OffPolicyAlgorithm):
             raise ValueError(
                 f"HIRO needs a continuous action space: env action_space={self.action_space} is not a gymnasium.spaces.Box"
             )
-        if not isinstance(self.observation_space, spaces.Box):
-            hint = " (flatten it, e.g. with gymnasium.wrappers.FlattenObservation)" if self.policy_class is MlpPolicy else ""
+        dict_policy = issubclass(self.policy_class, MultiInputPolicy)
+        if isinstance(self.observation_space, spaces.Dict):
+            if not dict_policy:
+                raise ValueError(
+                    f"HIRO's policy {self.policy_class.__name__} needs a Box observation space; for this Dict observation "
+                    f"space ({list(self.observation_space.spaces)}) use policy='MultiInputPolicy'"
+                )
+        elif not isinstance(self.observation_space, spaces.Box):
             raise ValueError(
-                f"HIRO's policy {self.policy_class.__name__} needs a Box observation space, "
-                f"got observation_space={self.observation_space}{hint}"
+                f"HIRO needs a Box observation space (policy='MlpPolicy') or a goal-conditioned Dict one "
+                f"(policy='MultiInputPolicy'), got observation_space={self.observation_space}; flatten it, e.g. with "
+                "gymnasium.wrappers.FlattenObservation"
             )
-        if len(self.observation_space.shape) != 1:
+        elif dict_policy:
+            raise ValueError(
+                f"policy='MultiInputPolicy' is for Dict observations; this env's is {self.observation_space}: use 'MlpPolicy'"
+            )
+        elif len(self.observation_space.shape) != 1:
             raise ValueError(f"HIRO needs a flat (1-D) Box observation space, got shape {self.observation_space.shape}")
         _positive("c", self.c, integer=True)
         _positive("reward_scale", self.reward_scale)
@@ -428,9 +447,54 @@ class HIRO(OffPolicyAlgorithm):
         if not isinstance(self.low_pretrain_steps, (int, np.integer)) or self.low_pretrain_steps < 0:
             raise ValueError(f"`low_pretrain_steps` must be an integer >= 0, got {self.low_pretrain_steps!r}")
 
+    @property
+    def _flat_space(self) -> spaces.Box:
+        """The observation as HIRO's windows and goals see it: the Box itself, or a Dict laid out flat."""
+        if isinstance(self.observation_space, spaces.Dict):
+            return DictLayout(self.observation_space).flat_space if self._dict_layout is None else self._dict_layout.flat_space
+        assert isinstance(self.observation_space, spaces.Box)
+        return self.observation_space
+
+    def _flat_obs(self, obs: Any) -> np.ndarray:
+        """Env observations (a batch) as flat float32 rows: a Dict's entries laid out in a row."""
+        if self._dict_layout is not None:
+            return self._dict_layout.flatten(obs)
+        return np.asarray(obs, dtype=np.float32).reshape(-1, self._flat_space.shape[0])
+
+    def _resolve_dict_goal_spec(self) -> GoalSpec:
+        """The flat goal spec of a Dict observation: a GoalSpec as given, a spec by key, or the env's defaults."""
+        assert self._dict_layout is not None
+        if isinstance(self.goal_spec, GoalSpec):
+            return self.goal_spec
+        spec = self.goal_spec
+        if spec is None and self.env is not None:
+            spec = env_dict_goal_spec(self.env)
+        if spec is None:
+            assert isinstance(self.observation_space, spaces.Dict)
+            check_goal_keys(self.observation_space, None)
+            spec = {}
+        if self.goal_space is not None:
+            raise ValueError(
+                f"goal_space={self.goal_space!r} names a preset of the sb3_hiro_envs tasks; a Dict observation's goals "
+                "are set by goal_spec={'goal_key': ..., 'goal_dims': ...}"
+            )
+        flat = dict_goal_spec(self._dict_layout, spec)
+        if not flat.goal_half_range and self.goal_half_range is None:
+            raise ValueError(
+                f"the goals live in {spec.get('goal_key', 'achieved_goal')!r}, which is unbounded, and no range is given: "
+                "pass goal_half_range=... (one value, or one per goal dim), or goal_spec={'goal_half_range': ...}"
+            )
+        if not flat.goal_half_range:
+            half_range = _per_dim(self.goal_half_range, flat.goal_dim)
+            if half_range is not None:
+                flat = dataclasses.replace(flat, goal_half_range=tuple(float(v) for v in half_range))
+        return flat
+
     def _resolve_goal_spec(self) -> GoalSpec:
         spec = self.goal_spec
-        if isinstance(spec, GoalSpec):
+        if self._dict_layout is not None:
+            spec = self._resolve_dict_goal_spec()
+        elif isinstance(spec, GoalSpec):
             if self.goal_space is not None:
                 spec = GoalSpec.from_dict({**spec.__dict__, "presets": spec.presets}, preset=self.goal_space)
         elif spec is not None:
@@ -448,8 +512,8 @@ class HIRO(OffPolicyAlgorithm):
                     "pass goal_spec={'goal_indices': ..., 'goal_half_range': ...} (see sb3_hiro.GoalSpec)"
                 )
             spec = GoalSpec.from_dict(defaults, preset=self.goal_space)
-        assert isinstance(self.observation_space, spaces.Box)
-        spec = spec.resolve(self.observation_space)
+        assert isinstance(spec, GoalSpec)
+        spec = spec.resolve(self._flat_space)
         if self.goal_half_range is None:
             return spec
         if self.goal_representation != "raw":
@@ -467,6 +531,12 @@ class HIRO(OffPolicyAlgorithm):
 
     def _setup_model(self) -> None:
         self._check_arguments()
+        self._dict_layout = DictLayout(self.observation_space) if isinstance(self.observation_space, spaces.Dict) else None
+        if self._dict_layout is not None and self._obs_normalizer() is not None:
+            raise ValueError(
+                "HIRO's MultiInputPolicy does not take a VecNormalize env that normalises observations (norm_obs=True): "
+                "use VecNormalize(norm_obs=False), or normalise inside the env"
+            )
         if self.goal_representation == "learned" and self._obs_normalizer() is not None:
             raise ValueError(
                 "goal_representation='learned' reads phi's inputs raw and cannot be combined with a VecNormalize env "
@@ -475,11 +545,11 @@ class HIRO(OffPolicyAlgorithm):
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
         self._convert_train_freq()
-        assert isinstance(self.observation_space, spaces.Box) and isinstance(self.action_space, spaces.Box)
+        assert isinstance(self.action_space, spaces.Box)
 
         if getattr(self, "resolved_goal_spec", None) is None:  # a loaded model already has it
             self.resolved_goal_spec = self._resolve_goal_spec()
-        obs_dim = int(self.observation_space.shape[0])
+        obs_dim = int(self._flat_space.shape[0])
         self.representation: goal_representations.GoalRepresentation | None = None
         if self.goal_representation == "learned":  # the goal dims of s are phi(s), in [-1, 1]^d
             self.representation = goal_representations.make_goal_representation(
@@ -505,7 +575,9 @@ class HIRO(OffPolicyAlgorithm):
                 **self.high_policy_kwargs,
             }
         )
-        self.policy = self.policy_class(self.low_observation_space, self.action_space, self.lr_schedule, **policy_kwargs)
+        # the low level reads the flat [state, goal]: an MLP policy also where the high level reads a Dict
+        low_policy_class = MlpPolicy if self._dict_layout is not None else self.policy_class
+        self.policy = low_policy_class(self.low_observation_space, self.action_space, self.lr_schedule, **policy_kwargs)
         self.policy = self.policy.to(self.device)
         high_lr = self.learning_rate if self.high_learning_rate is None else self.high_learning_rate
         self.high_policy = self.policy_class(
@@ -547,7 +619,7 @@ class HIRO(OffPolicyAlgorithm):
         if getattr(self, "high_replay_buffer", None) is None:
             self.high_replay_buffer = HierarchicalReplayBuffer(
                 self.high_buffer_size,
-                self.observation_space,
+                self._flat_space,
                 self.goal_action_space,
                 device=self.device,
                 n_envs=self.n_envs,
@@ -736,10 +808,18 @@ class HIRO(OffPolicyAlgorithm):
                 policy.set_training_mode(mode)
 
     # ------------------------------------------------------------------ acting
+    def _high_input(self, obs: np.ndarray | th.Tensor) -> th.Tensor | dict[str, th.Tensor]:
+        """
+        The high level's network input for raw flat observations: normalised under VecNormalize, and
+        as a dict of tensors for a Dict observation (SB3's MultiInputPolicy).
+        """
+        tensor = th.as_tensor(self._network_obs(obs) if isinstance(obs, np.ndarray) else obs, device=self.device)
+        return tensor if self._dict_layout is None else self._dict_layout.unflatten(tensor)
+
     def _high_level_goals(self, obs: np.ndarray, explore: bool, high_actor: th.nn.Module) -> np.ndarray:
         """Goals g (goal units) proposed by ``high_actor`` for raw ``obs``, with exploration noise if asked."""
         with th.no_grad():
-            scaled = high_actor(th.as_tensor(self._network_obs(obs), device=self.device)).cpu().numpy()
+            scaled = high_actor(self._high_input(obs)).cpu().numpy()
         if explore:
             scaled = self.high_learner.explore(scaled)
         return (scaled * self._goal_half_range).astype(np.float32)
@@ -821,10 +901,18 @@ class HIRO(OffPolicyAlgorithm):
         :param deterministic: act without exploration noise
         :return: the env action(s) and the next state
         """
-        assert isinstance(self.observation_space, spaces.Box)
-        obs = np.asarray(observation, dtype=np.float32)
-        vectorized = is_vectorized_observation(obs, self.observation_space)
-        obs = obs.reshape((-1, *self.observation_space.shape))
+        if self._dict_layout is not None:
+            if not isinstance(observation, Mapping):
+                raise ValueError(
+                    f"HIRO's predict takes a dict observation with the keys {self._dict_layout.keys} for this Dict "
+                    f"observation space, got {type(observation).__name__}"
+                )
+            vectorized = is_vectorized_observation(observation, self.observation_space)
+            obs = self._dict_layout.flatten(observation)
+        else:
+            obs = np.asarray(observation, dtype=np.float32)
+            vectorized = is_vectorized_observation(obs, self.observation_space)
+            obs = obs.reshape((-1, *self._flat_space.shape))
         self._check_finite(obs)
         obs = self._raw_obs(obs)
         n = len(obs)
@@ -868,7 +956,7 @@ class HIRO(OffPolicyAlgorithm):
         return result
 
     def _reset_rollout_state(self) -> None:
-        n, obs_dim = self.n_envs, int(self.observation_space.shape[0])  # type: ignore[index]
+        n, obs_dim = self.n_envs, int(self._flat_space.shape[0])
         self._rollout_state = {
             "subgoals": np.zeros((n, self._goal_dim), dtype=np.float32),
             "steps": np.zeros(n, dtype=np.int64),
@@ -913,7 +1001,7 @@ class HIRO(OffPolicyAlgorithm):
         vec_normalize = self._vec_normalize_env
         while should_collect_more_steps(train_freq, num_collected_steps, num_collected_episodes):
             # raw observations (VecNormalize's originals): goals, h, the intrinsic reward and the windows live in them
-            obs = np.asarray(self._last_obs if vec_normalize is None else self._last_original_obs, dtype=np.float32)
+            obs = self._flat_obs(self._last_obs if vec_normalize is None else self._last_original_obs)
             new_goal = rs["new_goal"]
             warmup = self.num_timesteps < learning_starts
             pretrain = self.num_timesteps < self.low_pretrain_steps
@@ -955,18 +1043,19 @@ class HIRO(OffPolicyAlgorithm):
 
             # the true next state (VecEnv auto-resets: the terminal one is in infos), raw
             new_raw_obs = new_obs if vec_normalize is None else vec_normalize.get_original_obs()
-            next_obs = np.array(new_raw_obs, dtype=np.float32)
+            next_obs = self._flat_obs(new_raw_obs).copy()
             for i in np.flatnonzero(dones):
                 if infos[i].get("terminal_observation") is not None:
                     terminal = infos[i]["terminal_observation"]
-                    next_obs[i] = terminal if vec_normalize is None else vec_normalize.unnormalize_obs(terminal)
+                    terminal = terminal if vec_normalize is None else vec_normalize.unnormalize_obs(terminal)
+                    next_obs[i] = self._flat_obs(terminal)[0]
 
             # the original rewards: the high-level buffer normalises the window's sum when it is sampled, as SB3's do
             original_rewards = rewards if vec_normalize is None else vec_normalize.get_original_reward()
             self._check_finite(next_obs, original_rewards)
             if dones.any():  # the first observations of the episodes that start now
                 self._check_finite(
-                    np.asarray(new_raw_obs, dtype=np.float32) * dones[:, None],  # the others are checked above
+                    self._flat_obs(new_raw_obs) * dones[:, None],  # the others are checked above
                     where=f"collection, the reset after step {self.num_timesteps} (num_timesteps)",
                 )
 
@@ -1136,6 +1225,11 @@ class HIRO(OffPolicyAlgorithm):
         stats = []
         for i, batch in enumerate(windows):
             data, correction_stats = self.high_replay_buffer.relabel(batch, self._correction_actor, self._high_generator)
+            if self._dict_layout is not None:  # the high level reads the Dict's entries
+                data = data._replace(
+                    observations=self._dict_layout.unflatten(data.observations),
+                    next_observations=self._dict_layout.unflatten(data.next_observations),
+                )
             update_actor = (first_update + i + 1) % self.policy_delay == 0
             critic_loss, actor_loss = self.high_learner.update(data, gamma, update_actor, generator=self._high_generator)
             step_stats = {"train/high/critic_loss": critic_loss}
@@ -1242,6 +1336,7 @@ class HIRO(OffPolicyAlgorithm):
             "_frozen_representation",
             "_goal_half_range",
             "_goal_dim",
+            "_dict_layout",
         ]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
@@ -1285,7 +1380,7 @@ class HIRO(OffPolicyAlgorithm):
                 f"The low-level replay buffer in {path} was saved for observation space {low.observation_space} and "
                 f"action space {low.action_space}, but this model has {self.low_observation_space} and {self.action_space}"
             )
-        if high.observation_space.shape != self.observation_space.shape or high.c != self.c:
+        if high.observation_space.shape != self._flat_space.shape or high.c != self.c:
             raise ValueError(
                 f"The high-level replay buffer in {path} was saved for observation space {high.observation_space} "
                 f"and c={high.c}, but this model has {self.observation_space} and c={self.c}"

@@ -60,9 +60,15 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
 # ---------------------------------------------------------------------- hyperparams/hiro.yml
 def test_hyperparams_cover_every_registered_env() -> None:
     hyperparams = yaml.safe_load(zoo.DEFAULT_HYPERPARAMS.read_text())
-    assert set(hyperparams) == set(env_ids()) and len(hyperparams) == 14
+    robotics = {"PointMaze_UMaze-v3", "PointMaze_UMazeDense-v3", "AntMaze_UMaze-v5", "AntMaze_UMazeDense-v5"}
+    assert set(hyperparams) == set(env_ids()) | robotics and len(env_ids()) == 14
     assert "default" not in hyperparams  # an unknown env gets rl-zoo3's own error
+    for env_id in robotics:
+        assert hyperparams[env_id]["policy"] == "MultiInputPolicy"
+        assert hyperparams[env_id]["env_wrapper"] == "sb3_hiro.dict_obs.SuccessInfo"
     for env_id, params in hyperparams.items():
+        if env_id in robotics:
+            continue
         assert params["policy"] == "MlpPolicy"
         if env_id.startswith("Ant"):
             assert params["n_timesteps"] == 1e7 and params["c"] == 10 and params["learning_starts"] == 2500
@@ -119,6 +125,20 @@ def test_train_unknown_env_gives_rl_zoo3_error(tmp_path: Path) -> None:
     result = run("sb3_hiro.train", "--algo", "hiro", "--env", "Pendulum-v1", "-n", "10", "-f", "logs", cwd=tmp_path)
     assert result.returncode != 0
     assert "Hyperparameters not found for hiro-Pendulum-v1" in result.stderr
+
+
+def test_train_a_gymnasium_robotics_maze(tmp_path: Path) -> None:
+    pytest.importorskip("gymnasium_robotics")
+    output = check(
+        run(
+            "sb3_hiro.train",
+            *("--algo", "hiro", "--env", "PointMaze_UMaze-v3", "--gym-packages", "gymnasium_robotics", "-n", "400"),
+            *("--eval-freq", "200", "--eval-episodes", "1", "-f", "logs", "--num-threads", "1", *TINY),
+            cwd=tmp_path,
+        )
+    )
+    assert "success_rate" in output  # the env's info["success"], through SuccessInfo
+    assert (tmp_path / "logs" / "hiro" / "PointMaze_UMaze-v3_1" / "PointMaze_UMaze-v3.zip").is_file()
 
 
 def test_rl_zoo3_own_train_does_not_know_hiro(tmp_path: Path) -> None:

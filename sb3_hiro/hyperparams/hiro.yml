@@ -74,3 +74,51 @@ PointPush-v0: *point
 PointPushHIRO-v0: *point
 PointFall-v0: *point
 PointFallHIRO-v0: *point
+
+# Gymnasium-Robotics' goal-conditioned mazes (pip install "sb3-hiro[robotics]"; train with
+# --gym-packages gymnasium_robotics). Dict observations: the high level reads the whole dict
+# (MultiInputPolicy), the goals live in achieved_goal (x, y), relative, with a range of half the maze's
+# size; the low level reads observation (the point's x, y zeroed) and the goal. SuccessInfo reports the
+# env's info["success"] as the is_success that the evaluation reads. Settings of the point tasks above.
+PointMaze_UMaze-v3: &robotics_point
+  n_timesteps: !!float 3e5
+  policy: MultiInputPolicy
+  env_wrapper: sb3_hiro.dict_obs.SuccessInfo
+  c: 10
+  learning_rate: !!float 1e-3
+  actor_learning_rate: !!float 1e-3
+  buffer_size: 200000
+  high_buffer_size: 200000
+  learning_starts: 5000
+  batch_size: 100
+  tau: 0.005
+  gamma: 0.99
+  exploration_noise: 0.3              # 30 % of the point's force range +-1
+  high_exploration_noise: 0.5         # 20 % of the UMaze's goal half-range 2.5
+  reward_scale: 0.1
+  correction: sampling
+  policy_kwargs: "dict(net_arch=[64, 64])"
+
+PointMaze_UMazeDense-v3: *robotics_point
+
+# The release's ant settings, on Gymnasium's ant (torques +-1, gear 150): noise 10 % of the range
+AntMaze_UMaze-v5: &robotics_ant
+  n_timesteps: !!float 1e7
+  policy: MultiInputPolicy
+  env_wrapper: sb3_hiro.dict_obs.SuccessInfo
+  c: 10
+  learning_rate: !!float 1e-3
+  actor_learning_rate: !!float 1e-4
+  buffer_size: 200000
+  high_buffer_size: 200000
+  learning_starts: 2500
+  batch_size: 100
+  tau: 0.005
+  gamma: 0.99
+  exploration_noise: 0.1
+  high_exploration_noise: 1.0         # 10 % of the UMaze's goal half-range 10
+  reward_scale: 0.1
+  correction: sampling
+  policy_kwargs: "dict(net_arch=[300, 300])"
+
+AntMaze_UMazeDense-v5: *robotics_ant
