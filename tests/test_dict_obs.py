@@ -57,11 +57,11 @@ def test_learn_save_load_predict_evaluate(n_envs: int, tmp_path) -> None:
     loaded = HIRO.load(tmp_path / "model", env=env)
     loaded.load_replay_buffer(tmp_path / "buffers")
     obs = env.reset()
-    actions, state = model.predict(obs, deterministic=True)
+    actions, _ = model.predict(obs, deterministic=True)
     actions2, state2 = loaded.predict(obs, deterministic=True)
     np.testing.assert_allclose(actions, actions2, atol=1e-6)
     # the state carries the subgoal across calls, as for Box observations
-    actions3, state3 = loaded.predict(obs, state=state2, episode_start=np.zeros(n_envs, dtype=bool), deterministic=True)
+    _, state3 = loaded.predict(obs, state=state2, episode_start=np.zeros(n_envs, dtype=bool), deterministic=True)
     np.testing.assert_allclose(state3[0], state2[0])
     loaded.learn(100, reset_num_timesteps=False)
     mean, _ = evaluate_policy(loaded, make_vec_env(TinyGoalEnv, n_envs=1, wrapper_class=SuccessInfo), n_eval_episodes=2)
