@@ -66,7 +66,13 @@ ALGOS: dict[str, dict[str, Any]] = {
     "hiro_full": {"goal_space": "full"},
     "hiro_mse": {"critic_loss": "mse"},
     "td3": {},
+    # SB3's TD3 with HerReplayBuffer (4 future goals), for goal-conditioned Dict envs (Gymnasium-Robotics)
+    "td3_her": {},
 }
+#: SB3's usual HER settings
+HER_KWARGS = {"n_sampled_goal": 4, "goal_selection_strategy": "future"}
+#: the rows that are SB3's TD3, not HIRO
+FLAT = ("td3", "td3_her")
 
 
 def hiro_hyperparams(env_id: str) -> dict[str, Any]:
@@ -79,9 +85,37 @@ def hiro_hyperparams(env_id: str) -> dict[str, Any]:
         entry = dict(yaml.safe_load(f)[env_id])
     entry.pop("n_timesteps", None)
     entry.pop("policy", None)
+    entry.pop("env_wrapper", None)  # the zoo's; make_env applies it
     if isinstance(entry.get("policy_kwargs"), str):
         entry["policy_kwargs"] = eval(entry["policy_kwargs"])  # the zoo's own convention for this field
     return entry
+
+
+def make_env(env_id: str, evaluation: bool = False) -> Any:
+    """
+    The task's env: for evaluation on its evaluation target (``evaluate=True``) where it takes one; a
+    goal-conditioned Dict env (Gymnasium-Robotics) reports its ``info["success"]`` as ``is_success``.
+    """
+    import gymnasium as gym
+    from gymnasium import spaces
+
+    from sb3_hiro.dict_obs import SuccessInfo
+    from sb3_hiro.zoo import accepts_evaluate
+
+    env = gym.make(env_id, evaluate=True) if evaluation and accepts_evaluate(env_id) else gym.make(env_id)
+    return SuccessInfo(env) if isinstance(env.observation_space, spaces.Dict) else env
+
+
+def import_gym_packages(packages: list[str]) -> None:
+    """Import the modules that register the envs (``--gym-packages``, as rl-zoo3's), in this process."""
+    import importlib
+
+    import gymnasium as gym
+
+    for name in packages:
+        module = importlib.import_module(name)
+        if hasattr(gym, "register_envs"):
+            gym.register_envs(module)
 
 
 def evaluate(model: Any, env_id: str, n_episodes: int, seed: int, first_episode: int = 0) -> dict[str, float]:
@@ -94,9 +128,7 @@ def evaluate(model: Any, env_id: str, n_episodes: int, seed: int, first_episode:
     :param first_episode: index of the first episode; episode ``k`` is reset with seed
         ``10_000 * (seed + 1) + k``, so other indices give fresh episodes
     """
-    import gymnasium as gym
-
-    env = gym.make(env_id, evaluate=True)
+    env = make_env(env_id, evaluation=True)
     successes, any_successes, distances, returns = [], [], [], []
     for episode in range(first_episode, first_episode + n_episodes):
         obs, _ = env.reset(seed=10_000 * (seed + 1) + episode)
@@ -110,6 +142,8 @@ def evaluate(model: Any, env_id: str, n_episodes: int, seed: int, first_episode:
             start, done = False, terminated or truncated
         successes.append(float(info.get("is_success", 0.0)))
         any_successes.append(float(reached))
+        if "distance" not in info and isinstance(obs, dict) and "achieved_goal" in obs:  # a goal-conditioned Dict env
+            info = {**info, "distance": float(np.linalg.norm(obs["achieved_goal"] - obs["desired_goal"]))}
         distances.append(float(info.get("distance", np.nan)))
         returns.append(total)
     env.close()
@@ -137,6 +171,44 @@ def parse_overrides(pairs: list[str]) -> dict[str, Any]:
     return overrides
 
 
+def make_model(algo: str, env: Any, params: dict[str, Any], overrides: dict[str, Any] | None, seed: int) -> tuple[Any, tuple]:
+    """The row's model on ``env`` and the names of the settings a resume must match."""
+    import gymnasium as gym
+    from stable_baselines3 import TD3, HerReplayBuffer
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    from sb3_hiro import HIRO
+
+    goal_conditioned = isinstance(env.observation_space, gym.spaces.Dict)
+    policy = "MultiInputPolicy" if goal_conditioned else "MlpPolicy"
+    if algo == "td3_her" and not goal_conditioned:
+        raise ValueError(f"td3_her needs a goal-conditioned Dict env (Gymnasium-Robotics'), {env.spec.id} is not one")
+    if algo in FLAT:
+        noise = np.broadcast_to(np.asarray(params.get("exploration_noise", 1.0), dtype=np.float64), env.action_space.shape)
+        half = (env.action_space.high - env.action_space.low) / 2
+        her = {"replay_buffer_class": HerReplayBuffer, "replay_buffer_kwargs": HER_KWARGS} if algo == "td3_her" else {}
+        model: Any = TD3(
+            policy,
+            env,
+            **her,
+            learning_rate=params.get("learning_rate", 1e-3),
+            buffer_size=params.get("buffer_size", 200_000),
+            learning_starts=params.get("learning_starts", 2500),
+            batch_size=params.get("batch_size", 100),
+            tau=params.get("tau", 0.005),
+            gamma=params.get("gamma", 0.99),
+            action_noise=NormalActionNoise(np.zeros_like(noise), noise / half),  # SB3 adds it in [-1, 1] units
+            policy_kwargs=params.get("policy_kwargs"),
+            seed=seed,
+        )
+        settings = ("learning_rate", "buffer_size", "learning_starts", "batch_size", "tau", "gamma", "policy_kwargs")
+    else:
+        kwargs = {**params, **ALGOS[algo], **(overrides or {})}
+        model = HIRO(policy, env, seed=seed, **kwargs)
+        settings = tuple(kwargs)
+    return model, settings
+
+
 def run(
     algo: str,
     env_id: str,
@@ -154,6 +226,7 @@ def run(
     best_episodes: int = 50,
     diagnose: bool = False,
     diagnose_region: tuple[float, float, float, float] | None = None,
+    gym_packages: tuple[str, ...] = (),
 ) -> str:
     """
     One seed of one algorithm; returns the path of its CSV.
@@ -178,43 +251,23 @@ def run(
         to ``diagnostics/<row>_seed<k>.csv``, one row per evaluation
     :param diagnose_region: the x, y box (x_min, x_max, y_min, y_max) of window starts that the
         correction's numbers are also given for (``region_*``)
+    :param gym_packages: modules to import first, to register their envs (e.g. ``gymnasium_robotics``)
     """
-    if algo == "td3" and overrides:
+    import_gym_packages(list(gym_packages))
+    if algo in FLAT and overrides:
         raise ValueError("--set applies to HIRO's rows only; run td3 in a command of its own")
     import torch as th
 
     th.set_num_threads(1)
     import gymnasium as gym
-    from stable_baselines3 import TD3
     from stable_baselines3.common.callbacks import BaseCallback
-    from stable_baselines3.common.noise import NormalActionNoise
 
-    from sb3_hiro import HIRO
     from sb3_hiro.diagnostics import low_level_probe
 
     params = hiro_hyperparams(env_id)
-    env = gym.make(env_id)
-    if algo == "td3":
-        noise = np.broadcast_to(np.asarray(params.get("exploration_noise", 1.0), dtype=np.float64), env.action_space.shape)
-        half = (env.action_space.high - env.action_space.low) / 2
-        model: Any = TD3(
-            "MlpPolicy",
-            env,
-            learning_rate=params.get("learning_rate", 1e-3),
-            buffer_size=params.get("buffer_size", 200_000),
-            learning_starts=params.get("learning_starts", 2500),
-            batch_size=params.get("batch_size", 100),
-            tau=params.get("tau", 0.005),
-            gamma=params.get("gamma", 0.99),
-            action_noise=NormalActionNoise(np.zeros_like(noise), noise / half),  # SB3 adds it in [-1, 1] units
-            policy_kwargs=params.get("policy_kwargs"),
-            seed=seed,
-        )
-        settings = ("learning_rate", "buffer_size", "learning_starts", "batch_size", "tau", "gamma", "policy_kwargs")
-    else:
-        kwargs = {**params, **ALGOS[algo], **(overrides or {})}
-        model = HIRO("MlpPolicy", env, seed=seed, **kwargs)
-        settings = tuple(kwargs)
+    env = make_env(env_id)
+    goal_conditioned = isinstance(env.observation_space, gym.spaces.Dict)
+    model, settings = make_model(algo, env, params, overrides, seed)
     name = f"{algo}{tag}"
 
     path = Path(out) / "runs" / f"{name}_seed{seed}.csv"
@@ -279,7 +332,7 @@ def run(
                 self.logger.name_to_count.pop(key, None)
             # the low level alone, on fixed x, y subgoals (its own subgoals above move with the high level)
             row["low_level_probe"] = float("nan")
-            if algo != "td3" and probe_trials > 0 and model.representation is None:
+            if algo not in FLAT and probe_trials > 0 and model.representation is None and not goal_conditioned:
                 row["low_level_probe"] = float(np.mean(low_level_probe(model, env_id, probe_trials, probe_fraction, seed)))
             row["wall_s"] = round(time.time() - start, 1)
             score = _score(row)
@@ -289,7 +342,7 @@ def run(
                 model.save(best_model)
             with open(path, "a", newline="") as f:
                 csv.DictWriter(f, fieldnames=fields).writerow(row)
-            if diagnose and algo != "td3" and model.representation is None:
+            if diagnose and algo not in FLAT and model.representation is None and not goal_conditioned:
                 write_diagnostics(model, env_id, row, diagnose_region, diagnostics_path)
             print(f"{name} seed {seed} step {step}: {row}", flush=True)
             if checkpoint:
@@ -312,7 +365,7 @@ def run(
     model.save(Path(out) / "models" / f"{name}_seed{seed}")
     if best_episodes > 0 and best["row"] is not None:
         write_best(
-            type(model).load(best_model),
+            type(model).load(best_model, env=env),
             env_id,
             best["row"],
             best_episodes,
@@ -583,6 +636,12 @@ def main() -> None:
         help="with --diagnose: the x, y box of window starts the correction is also reported for "
         "(PointMaze's way round the wall: 6 10 2 10)",
     )
+    parser.add_argument(
+        "--gym-packages",
+        nargs="+",
+        default=[],
+        help="modules that register more envs, imported in every run (e.g. gymnasium_robotics), as rl-zoo3's flag",
+    )
     parser.add_argument("--plot-only", action="store_true")
     args = parser.parse_args()
     try:
@@ -591,7 +650,7 @@ def main() -> None:
         parser.error(str(error))
     if overrides and not args.tag:
         parser.error("--set changes the settings, so give the rows a --tag to tell them apart")
-    if overrides and "td3" in args.algos:
+    if overrides and set(FLAT) & set(args.algos):
         parser.error("--set applies to HIRO's rows only; run td3 in a command of its own")
     if args.best_episodes < 0:
         parser.error(f"--best-episodes must be 0 (no best model) or a positive number of episodes, got {args.best_episodes}")
@@ -622,6 +681,7 @@ def main() -> None:
                     args.best_episodes,
                     args.diagnose,
                     tuple(args.diagnose_region) if args.diagnose_region else None,
+                    tuple(args.gym_packages),
                 )
                 for algo, seed in jobs
             ]

@@ -176,3 +176,19 @@ def test_diagnose_writes_one_row_per_evaluation(learning: ModuleType, tmp_path: 
         rows = list(csv.DictReader(f))
     assert [int(row["step"]) for row in rows] == [100, 200]
     assert {"q_goal0", "best_probe_dir", "low_ratio_mean", "region_windows"} <= set(rows[0])
+
+
+def test_gymnasium_robotics_rows_hiro_and_td3_her(learning: ModuleType, tmp_path: Path) -> None:
+    import csv
+
+    pytest.importorskip("gymnasium_robotics")
+    for algo in ("hiro", "td3_her"):
+        path = learning.run(
+            algo, "PointMaze_UMaze-v3", 0, 200, 100, 1, str(tmp_path), best_episodes=1, gym_packages=("gymnasium_robotics",)
+        )
+        with open(path) as f:
+            rows = list(csv.DictReader(f))
+        assert [int(row["step"]) for row in rows] == [100, 200]
+        assert all(np.isfinite(float(row["final_distance"])) for row in rows)  # |achieved_goal - desired_goal|
+    with pytest.raises(ValueError, match="td3_her needs a goal-conditioned Dict env"):
+        learning.run("td3_her", "PointMaze-v0", 0, 100, 100, 1, str(tmp_path))
