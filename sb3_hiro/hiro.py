@@ -366,6 +366,7 @@ class HIRO(OffPolicyAlgorithm):
         self.high_policy_kwargs = high_policy_kwargs
         self._n_high_updates = 0
         self._high_update_marker: int | None = None
+        self._last_rollout_steps = self.n_envs  # env steps of the last collect_rollouts (all envs)
 
         if _init_setup_model:
             self._setup_model()
@@ -1114,6 +1115,7 @@ class HIRO(OffPolicyAlgorithm):
                     if log_interval is not None and self._episode_num % log_interval == 0:
                         self.dump_logs()
         callback.on_rollout_end()
+        self._last_rollout_steps = num_collected_steps * env.num_envs
         return RolloutReturn(num_collected_steps * env.num_envs, num_collected_episodes, continue_training)
 
     # ------------------------------------------------------------------ training
@@ -1163,7 +1165,8 @@ class HIRO(OffPolicyAlgorithm):
 
         # high level: high_gradient_steps updates every high_train_freq env steps, counted from the warm-up's end
         if self._high_update_marker is None or self._high_update_marker < self.learning_starts:
-            self._high_update_marker = max(self.learning_starts, self.num_timesteps - self.n_envs)
+            # counted from the start of the rollout just collected (one step, or a whole episode's burst)
+            self._high_update_marker = max(self.learning_starts, self.num_timesteps - self._last_rollout_steps)
         n_high = (self.num_timesteps // self.high_train_freq - self._high_update_marker // self.high_train_freq) * (
             self.high_gradient_steps
         )

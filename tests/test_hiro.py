@@ -486,3 +486,16 @@ def test_building_a_model_on_a_float64_env_warns_nothing():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         HIRO("MlpPolicy", "PointMaze-v0", buffer_size=100, high_buffer_size=100)
+
+
+def test_episode_bursts_update_both_levels_with_the_peers_counts():
+    """train_freq=(1, "episode"), gradient_steps=-1: at each episode's end, one low-level update per env step of
+    the episode and one high-level update per high_train_freq steps (HRAC's PyTorch HIRO's schedule)."""
+    model = make_model(train_freq=(1, "episode"), gradient_steps=-1, high_train_freq=5, learning_starts=50)
+    model.learn(50)  # the warm-up: two episodes of 25 steps, no update
+    assert model._n_updates == 0 and model._n_high_updates == 0
+    for episode in range(1, 4):
+        model.learn(25, reset_num_timesteps=False)
+        model._join_high_updates()
+        assert model._n_updates == 25 * episode
+        assert model._n_high_updates == 5 * episode
