@@ -366,7 +366,7 @@ class HIRO(OffPolicyAlgorithm):
         self.high_policy_kwargs = high_policy_kwargs
         self._n_high_updates = 0
         self._high_update_marker: int | None = None
-        self._last_rollout_steps = self.n_envs  # env steps of the last collect_rollouts (all envs)
+        self._last_rollout_steps = getattr(self, "n_envs", 1)  # env steps of the last collect_rollouts (all envs)
 
         if _init_setup_model:
             self._setup_model()
