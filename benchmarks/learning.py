@@ -478,6 +478,9 @@ def aggregate(out: str) -> list[dict[str, Any]]:
             entry[f"{key}_mean"] = float(np.nanmean(values)) if np.isfinite(values).any() else float("nan")
             entry[f"{key}_se"] = float(np.nanstd(values) / np.sqrt(max(1, np.isfinite(values).sum())))
         curves.append(entry)
+    if not curves:
+        print(f"no evaluation rows in {out}/runs yet: no curves to draw")
+        return curves
     with open(Path(out) / "curves.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(curves[0]))
         writer.writeheader()
@@ -688,7 +691,8 @@ def main() -> None:
             for future in futures:
                 print("done:", future.result(), flush=True)
     curves = aggregate(args.out)
-    plot(curves, args.out, f"{args.env}: mean ± standard error over seeds")
+    if curves:
+        plot(curves, args.out, f"{args.env}: mean ± standard error over seeds")
     for entry in summarize(args.out):
         print(
             f"{entry['algo']}: step {entry['final_step']}, final success {entry['final_success_rate_mean']:.2f} "

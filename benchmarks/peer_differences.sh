@@ -1,22 +1,40 @@
 #!/usr/bin/env bash
-# PointMaze-v0, 150k steps, 3 seeds: the packaged HIRO entry beside each setting in which HRAC's
-# PyTorch HIRO differs from it, one change at a time (docs/RESULTS.md, "PointMaze: the settings of a peer HIRO, one at a time").
-# Two runs at a time (one per core); the figure and summary are drawn once all have finished.
-#   bash benchmarks/peer_differences.sh [OUT]   (default results/peer_differences)
+# PointMaze-v0, 150k steps, 3 seeds: the packaged HIRO entry beside the settings in which HRAC's
+# PyTorch HIRO differs from it (docs/RESULTS.md, "PointMaze: the settings of a peer HIRO, one at a
+# time"). Two runs at a time (one per core); the figure and summary are drawn once all have finished.
+#   bash benchmarks/peer_differences.sh [OUT] [GROUP]
+# GROUP "differences" (default): the packaged entry and each remaining difference alone;
+# GROUP "peer": the peer's low-level exploration on the point (noise 1.0 on its +-1 / +-0.25 actions,
+# clipped), and all of the peer's settings at once; GROUP "followup": the burst row and GROUP "peer".
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT="${1:-results/peer_differences}"
+GROUP="${2:-differences}"
 STEPS="${STEPS:-150000}"
 SEEDS="${SEEDS:-0 1 2}"
-COMMON="--env PointMaze-v0 --algos hiro --steps $STEPS --eval-freq 10000 --eval-episodes 10 --workers 1 --out $OUT"
+COMMON="--env PointMaze-v0 --algos hiro --steps $STEPS --eval-freq ${EVAL_FREQ:-10000} --eval-episodes 10 --workers 1 --out $OUT"
+COMMON="$COMMON --diagnose --diagnose-region 6 10 2 10"
 # one line per row: TAG then its --set arguments (none: the packaged entry)
-VARIANTS=(
-  ""
-  "_timeout_terminal handle_timeout_termination=False"
-  "_critic_wd1e-4 critic_weight_decay=1e-4"
-  "_12_candidates n_correction_samples=10"
-  "_burst \"train_freq=(1,'episode')\" gradient_steps=-1"
-)
+case "$GROUP" in
+  differences)
+    VARIANTS=(
+      ""
+      "_timeout_terminal handle_timeout_termination=False"
+      "_critic_wd1e-4 critic_weight_decay=1e-4"
+      "_12_candidates n_correction_samples=10"
+      "_burst \"train_freq=(1,'episode')\" gradient_steps=-1"
+    ) ;;
+  peer | followup)
+    VARIANTS=()
+    if [ "$GROUP" = followup ]; then  # the burst row of "differences" too, in the same pool of runs
+      VARIANTS+=("_burst \"train_freq=(1,'episode')\" gradient_steps=-1")
+    fi
+    VARIANTS+=(
+      "_noise1 exploration_noise=1.0"
+      "_peer_all exploration_noise=1.0 \"train_freq=(1,'episode')\" gradient_steps=-1 policy_delay=1 handle_timeout_termination=False critic_weight_decay=1e-4 n_correction_samples=10 gamma=0.95 high_gamma=0.99 actor_learning_rate=1e-4 batch_size=128 learning_starts=500 high_exploration_noise=1.0"
+    ) ;;
+  *) echo "unknown GROUP $GROUP (differences, peer or followup)" >&2; exit 2 ;;
+esac
 jobs=()
 for seed in $SEEDS; do
   for variant in "${VARIANTS[@]}"; do
