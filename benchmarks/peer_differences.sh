@@ -5,7 +5,8 @@
 #   bash benchmarks/peer_differences.sh [OUT] [GROUP]
 # GROUP "differences" (default): the packaged entry and each remaining difference alone;
 # GROUP "peer": the peer's low-level exploration on the point (noise 1.0 on its +-1 / +-0.25 actions,
-# clipped), and all of the peer's settings at once; GROUP "followup": the burst row and GROUP "peer".
+# clipped), and all of the peer's settings at once; GROUP "followup": the burst row and GROUP "peer";
+# GROUP "hold": changes of the high level's learning meant to keep a solution once found.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT="${1:-results/peer_differences}"
@@ -33,7 +34,13 @@ case "$GROUP" in
       "_noise1 exploration_noise=1.0"
       "_peer_all exploration_noise=1.0 \"train_freq=(1,'episode')\" gradient_steps=-1 policy_delay=1 handle_timeout_termination=False critic_weight_decay=1e-4 n_correction_samples=10 gamma=0.95 high_gamma=0.99 actor_learning_rate=1e-4 batch_size=128 learning_starts=500 high_exploration_noise=1.0"
     ) ;;
-  *) echo "unknown GROUP $GROUP (differences, peer or followup)" >&2; exit 2 ;;
+  hold)  # changes meant to keep a found solution: the high level's critic ranks goals by a few units in -100s
+    VARIANTS=(
+      "_hgamma0.95 high_gamma=0.95"
+      "_hactor1e-4 high_actor_learning_rate=1e-4"
+      "_hbatch256 high_batch_size=256"
+    ) ;;
+  *) echo "unknown GROUP $GROUP (differences, peer, followup or hold)" >&2; exit 2 ;;
 esac
 jobs=()
 for seed in $SEEDS; do
