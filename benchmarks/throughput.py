@@ -11,7 +11,11 @@ Usage::
 
     python benchmarks/throughput.py --env AntMaze-v0 --steps 3000 --repeats 3 --out results/throughput
 
-It writes ``throughput.csv`` (one row per repeat and algorithm) and ``breakdown.csv`` there.
+It writes ``throughput.csv`` (one row per repeat and algorithm) and ``breakdown.csv`` there, and prints
+the low-level TD3 update's FLOPs and rate against this core's fp32 matmul rate. ``--one-core`` pins
+the process to one core with one torch thread (several seeds sharing a machine)::
+
+    python benchmarks/throughput.py --env AntMaze-v0 --steps 3000 --repeats 3 --one-core --out results/throughput_one_core
 """
 
 from __future__ import annotations
@@ -182,6 +186,40 @@ def full_buffers_peak_rss(env_id: str) -> float:
     return rss
 
 
+def matmul_peak_gflops(size: int = 1024, repeats: int = 20) -> float:
+    """This core's fp32 matmul rate (GFLOP/s) at the current torch thread count: a square matmul's best of ``repeats``."""
+    a, b = th.randn(size, size), th.randn(size, size)
+    a @ b
+    best = float("inf")
+    for _ in range(repeats):
+        start = time.perf_counter()
+        a @ b
+        best = min(best, time.perf_counter() - start)
+    return 2 * size**3 / best / 1e9
+
+
+def low_update_gflops(model: HIRO, repeats: int = 200) -> tuple[float, float, float]:
+    """
+    The low-level TD3 update alone on sampled batches: its FLOPs (counted by torch's FlopCounterMode),
+    milliseconds per update and GFLOP/s (the mean over ``repeats`` updates, actor included every
+    ``policy_delay``).
+    """
+    from torch.utils.flop_counter import FlopCounterMode
+
+    batches = [model.replay_buffer.sample(model.batch_size) for _ in range(8)]
+    counter = FlopCounterMode(display=False)
+    with counter:
+        model.low_learner.update(batches[0], model.gamma, update_actor=True)
+    with FlopCounterMode(display=False) as critic_only:
+        model.low_learner.update(batches[1], model.gamma, update_actor=False)
+    flops = (counter.get_total_flops() + (model.policy_delay - 1) * critic_only.get_total_flops()) / model.policy_delay
+    start = time.perf_counter()
+    for i in range(repeats):
+        model.low_learner.update(batches[i % len(batches)], model.gamma, update_actor=(i + 1) % model.policy_delay == 0)
+    seconds = (time.perf_counter() - start) / repeats
+    return flops, 1000 * seconds, flops / seconds / 1e9
+
+
 def git_commit() -> str:
     try:
         out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
@@ -198,12 +236,24 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="alternating runs of each algorithm")
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     parser.add_argument("--out", default="results/throughput", help="output folder")
+    parser.add_argument(
+        "--one-core",
+        action="store_true",
+        help="pin the whole process to one core (as taskset -c 0) with 1 torch thread: several seeds sharing a machine",
+    )
     args = parser.parse_args()
+    if args.one_core:
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+        args.threads = 1
     th.set_num_threads(args.threads)
     os.makedirs(args.out, exist_ok=True)
     machine = platform.processor() or platform.machine()
     print(f"commit {git_commit()}, {machine}, {os.cpu_count()} cores, torch {th.__version__}")
-    print(f"env {args.env}, {args.steps} timed steps after {args.warmup} warm-up steps, {args.threads} torch thread(s)")
+    cores = len(os.sched_getaffinity(0))
+    print(
+        f"env {args.env}, {args.steps} timed steps after {args.warmup} warm-up steps, {args.threads} torch thread(s), "
+        f"{cores} core(s) usable"
+    )
 
     rows = []
     for repeat in range(args.repeats):
@@ -231,6 +281,12 @@ def main() -> None:
         for name, ms in breakdown.items():
             writer.writerow([name, round(ms, 3), round(ms / total, 3)])
 
+    flops, ms, gflops = low_update_gflops(model)
+    peak = matmul_peak_gflops()
+    print(
+        f"low-level TD3 update: {flops / 1e6:.0f} MFLOP in {ms:.2f} ms = {gflops:.1f} GFLOP/s, "
+        f"{100 * gflops / peak:.0f}% of this core's fp32 matmul rate ({peak:.1f} GFLOP/s, 1024^2 matmul)"
+    )
     batched, looped = correction_loop_ratio(model)
     print(
         f"correction of a batch of 100 windows: batched {1000 * batched:.1f} ms, loop over candidates "
