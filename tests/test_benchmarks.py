@@ -192,3 +192,14 @@ def test_gymnasium_robotics_rows_hiro_and_td3_her(learning: ModuleType, tmp_path
         assert all(np.isfinite(float(row["final_distance"])) for row in rows)  # |achieved_goal - desired_goal|
     with pytest.raises(ValueError, match="td3_her needs a goal-conditioned Dict env"):
         learning.run("td3_her", "PointMaze-v0", 0, 100, 100, 1, str(tmp_path))
+
+
+def test_lost_solutions_pairs_a_success_with_the_failure_after_it(tmp_path: Path) -> None:
+    spec = importlib.util.spec_from_file_location("lost_solutions", ROOT / "benchmarks" / "lost_solutions.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    (tmp_path / "diagnostics").mkdir()
+    with open(tmp_path / "diagnostics" / "hiro_seed0.csv", "w") as f:
+        f.write("algo,seed,step,success_rate,goal0_x\nhiro,0,10,0.0,1\nhiro,0,20,0.8,2\nhiro,0,30,0.1,3\nhiro,0,40,0.9,4\n")
+    pairs = module.lost_pairs(str(tmp_path), 0.5)
+    assert [(p["when"], p["step"]) for p in pairs] == [("before", "20"), ("after", "30")]
