@@ -148,7 +148,7 @@ def test_rl_zoo3_own_train_does_not_know_hiro(tmp_path: Path) -> None:
 
 
 def test_rl_zoo3_console_script_runs() -> None:
-    """The rl_zoo3 console script imports seaborn (the zoo extra installs it)."""
+    """The rl_zoo3 console script imports seaborn and scipy (the zoo extra installs both)."""
     script = shutil.which("rl_zoo3") or pytest.skip("console script rl_zoo3 not on PATH")
     output = check(
         subprocess.run([script, "plot_train", "--help"], capture_output=True, text=True, timeout=120, env=SUBPROCESS_ENV)
