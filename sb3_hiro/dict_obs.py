@@ -169,9 +169,14 @@ def env_dict_goal_spec(venv: Any) -> dict[str, Any] | None:
     maze = attr("maze")
     if maze is None or not all(hasattr(maze, key) for key in ("map_width", "map_length", "maze_size_scaling")):
         return None
-    if attr("point_env") is not None:
+
+    def has(name: str) -> bool:  # without fetching the value: a sub-env object may not pickle (SubprocVecEnv)
+        has_attr = getattr(venv, "has_attr", None)
+        return bool(has_attr(name)) if has_attr is not None else attr(name) is not None
+
+    if has("point_env"):
         return robotics_goal_spec(maze, "point")
-    if attr("ant_env") is not None:
+    if has("ant_env"):
         return robotics_goal_spec(maze, "ant")
     return None
 
