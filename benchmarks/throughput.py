@@ -40,7 +40,7 @@ from stable_baselines3.common.noise import NormalActionNoise
 
 import sb3_hiro  # registers the envs
 import sb3_hiro.buffers
-from sb3_hiro import HIRO, candidate_log_probs, correction_candidates
+from sb3_hiro import HIRO, candidate_log_probs, correction_candidates, off_policy_correction
 
 #: the release's ant goal spec, for Gymnasium's Ant-v5 with x, y kept in the observation
 ANT_V5_SPEC = {
@@ -162,6 +162,40 @@ def correction_loop_ratio(model: HIRO, batch_size: int = 100, repeats: int = 5) 
     return results[0], results[1]
 
 
+def correction_dtype_comparison(model: HIRO, batch_size: int = 100, windows: int = 2000, repeats: int = 5) -> dict[str, float]:
+    """
+    The bfloat16 correction beside the float32 one on ``model``'s windows: the share of ``windows`` sampled
+    windows where both pick the same candidate, and the milliseconds per correction of a ``batch_size`` batch.
+    """
+    buffer = model.high_replay_buffer
+    half = buffer.to_torch(buffer.goal_spec.half_range)
+
+    def correct(samples: Any, dtype: str) -> th.Tensor:
+        return off_policy_correction(
+            model.policy.actor,
+            samples.low_states,
+            samples.state_goal_dims,
+            samples.window_actions,
+            samples.window_lengths,
+            samples.goals,
+            samples.final_goal_dims,
+            half,
+            generator=th.Generator().manual_seed(0),
+            dtype=dtype,
+        )[1]
+
+    many = buffer.sample_windows(windows)
+    result = {"agreement": float((correct(many, "float32") == correct(many, "bfloat16")).float().mean())}
+    batch = buffer.sample_windows(batch_size)
+    for dtype in ("float32", "bfloat16"):
+        correct(batch, dtype)
+        start = time.perf_counter()
+        for _ in range(repeats):
+            correct(batch, dtype)
+        result[f"{dtype}_ms"] = 1000 * (time.perf_counter() - start) / repeats
+    return result
+
+
 def _full_buffers_rss(env_id: str, queue: Any) -> None:
     """Child process: HIRO with the default buffers, trained a little, then every buffer page written."""
     model = make_hiro(env_id, 500, 0)
@@ -241,6 +275,12 @@ def main() -> None:
         action="store_true",
         help="pin the whole process to one core (as taskset -c 0) with 1 torch thread: several seeds sharing a machine",
     )
+    parser.add_argument(
+        "--correction-dtype",
+        default="float32",
+        choices=["float32", "bfloat16"],
+        help="HIRO's correction_dtype in the timed runs",
+    )
     args = parser.parse_args()
     if args.one_core:
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
@@ -258,7 +298,7 @@ def main() -> None:
     rows = []
     for repeat in range(args.repeats):
         td3 = steps_per_second(make_td3(args.env, args.warmup, repeat), args.warmup, args.steps)
-        model = make_hiro(args.env, args.warmup, repeat)
+        model = make_hiro(args.env, args.warmup, repeat, correction_dtype=args.correction_dtype)
         hiro = steps_per_second(model, args.warmup, args.steps)
         rows.append({"repeat": repeat, "td3_steps_per_s": round(td3, 1), "hiro_steps_per_s": round(hiro, 1)})
         print(f"repeat {repeat}: TD3 {td3:.1f} steps/s, HIRO {hiro:.1f} steps/s, ratio HIRO/TD3 {hiro / td3:.2f}", flush=True)
@@ -291,6 +331,11 @@ def main() -> None:
     print(
         f"correction of a batch of 100 windows: batched {1000 * batched:.1f} ms, loop over candidates "
         f"{1000 * looped:.1f} ms (batched is {looped / batched:.1f}x faster)"
+    )
+    dtypes = correction_dtype_comparison(model)
+    print(
+        f"correction_dtype='bfloat16': same candidate as float32 on {100 * dtypes['agreement']:.1f}% of 2000 windows; "
+        f"a batch of 100 in {dtypes['bfloat16_ms']:.1f} ms (float32 {dtypes['float32_ms']:.1f} ms)"
     )
     rss = full_buffers_peak_rss(args.env)
     print(f"peak RSS of a HIRO process with full default buffers (200k transitions, 200k windows): {rss:.0f} MB")

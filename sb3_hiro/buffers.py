@@ -12,7 +12,7 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.common.vec_env import VecNormalize
 
-from sb3_hiro.correction import CORRECTIONS, fun_transition_goals, off_policy_correction
+from sb3_hiro.correction import CORRECTION_DTYPES, CORRECTIONS, fun_transition_goals, off_policy_correction
 from sb3_hiro.goals import GoalSpec, LowLevelInput
 
 
@@ -66,6 +66,8 @@ class HierarchicalReplayBuffer(ReplayBuffer):
     :param goal_half_range: the goals' half-range, if it is not the goal spec's (a learned goal
         representation: 1 on each of its dims, with ``low_input`` replaced by a
         :class:`sb3_hiro.representation.LearnedGoalInput`)
+    :param correction_dtype: ``"float32"`` or ``"bfloat16"``: the dtype of the low-level actor's pass that
+        scores the candidates (:func:`sb3_hiro.correction.candidate_log_probs`)
     """
 
     window_observations: np.ndarray
@@ -74,6 +76,8 @@ class HierarchicalReplayBuffer(ReplayBuffer):
     window_behaviour_log_probs: np.ndarray
     #: the goals' half-range if it is not ``goal_spec.half_range`` (class default: buffers pickled before it existed)
     goal_half_range: np.ndarray | None = None
+    #: the dtype of the correction's actor pass (class default: buffers pickled before it existed)
+    correction_dtype: str = "float32"
 
     def __init__(
         self,
@@ -91,11 +95,14 @@ class HierarchicalReplayBuffer(ReplayBuffer):
         n_correction_samples: int = 8,
         correction_std_scale: float = 0.5,
         goal_half_range: np.ndarray | None = None,
+        correction_dtype: str = "float32",
     ):
         if optimize_memory_usage:
             raise ValueError("HierarchicalReplayBuffer does not support optimize_memory_usage=True")
         if correction not in CORRECTIONS:
             raise ValueError(f"Unknown correction={correction!r}; allowed values are {list(CORRECTIONS)}")
+        if correction_dtype not in CORRECTION_DTYPES:
+            raise ValueError(f"Unknown correction_dtype={correction_dtype!r}; allowed values are {list(CORRECTION_DTYPES)}")
         if goal_spec is None:
             raise ValueError("HierarchicalReplayBuffer needs a goal_spec")
         if isinstance(observation_space, spaces.Box) and observation_space.dtype != np.float32:
@@ -112,6 +119,7 @@ class HierarchicalReplayBuffer(ReplayBuffer):
         self.correction = correction
         self.n_correction_samples = n_correction_samples
         self.correction_std_scale = correction_std_scale
+        self.correction_dtype = correction_dtype
         self.goal_half_range = None if goal_half_range is None else np.asarray(goal_half_range, dtype=np.float32)
         obs_dim = int(np.prod(self.obs_shape))
         self.low_input = LowLevelInput(goal_spec, obs_dim)
@@ -256,6 +264,7 @@ class HierarchicalReplayBuffer(ReplayBuffer):
                 std_scale=self.correction_std_scale,
                 generator=generator,
                 behaviour_log_probs=windows.behaviour_log_probs,
+                dtype=self.correction_dtype,
             )
             stats = {
                 "original_goal_rate": (best == 0).float().mean().item(),

@@ -38,6 +38,9 @@ from sb3_hiro.goals import goal_transition
 #: The correction methods of :class:`sb3_hiro.HIRO` (``None`` is the no-correction ablation).
 CORRECTIONS = ("sampling", None, "fun", "importance")
 
+#: the dtypes the correction's low-level actor pass may run in (``HIRO(correction_dtype=...)``)
+CORRECTION_DTYPES = ("float32", "bfloat16")
+
 #: std of FuN's transition-policy-gradient goal, in units of the goal half-range (paper appendix: 0.1)
 FUN_STD_SCALE = 0.1
 
@@ -101,6 +104,7 @@ def candidate_log_probs(
     actions: th.Tensor,
     lengths: th.Tensor,
     candidates: th.Tensor,
+    dtype: str = "float32",
 ) -> th.Tensor:
     """
     The log-probability (up to a constant and a factor 1/2) of each window's stored actions under
@@ -113,6 +117,8 @@ def candidate_log_probs(
         (i.e. divided by the action half-range), shape (B, c, A)
     :param lengths: number of valid steps of each window (episodes can end mid-window), shape (B,)
     :param candidates: candidate goals, shape (K, B, G)
+    :param dtype: ``"float32"``, or ``"bfloat16"``: the actor's pass (its matrix products, almost all the
+        correction's work) runs under bfloat16 autocast, the scores are summed in float32
     :return: scores ``-sum_i ||a_i - mu_lo(s_i, g~_i)||^2``, shape (K, B)
     """
     n_candidates, batch_size, _goal_dim = candidates.shape
@@ -120,7 +126,14 @@ def candidate_log_probs(
     # g~_i = h rolled from s_t: g~ + s_t - s_{t+i}
     rolled_goals = goal_transition(state_goal_dims[:, :1].unsqueeze(0), candidates.unsqueeze(2), state_goal_dims.unsqueeze(0))
     inputs = th.cat([low_states.unsqueeze(0).expand(n_candidates, -1, -1, -1), rolled_goals], dim=-1)
-    predicted = low_actor(inputs.reshape(n_candidates * batch_size * c, -1)).reshape(n_candidates, batch_size, c, -1)
+    rows = inputs.reshape(n_candidates * batch_size * c, -1)
+    if dtype == "bfloat16":
+        with th.autocast(device_type=rows.device.type, dtype=th.bfloat16):
+            predicted = low_actor(rows)
+        predicted = predicted.float()
+    else:
+        predicted = low_actor(rows)
+    predicted = predicted.reshape(n_candidates, batch_size, c, -1)
     squared_error = ((actions.unsqueeze(0) - predicted) ** 2).sum(-1)
     valid = th.arange(c, device=lengths.device).unsqueeze(0) < lengths.unsqueeze(1)
     return -(squared_error * valid).sum(-1)
@@ -139,6 +152,7 @@ def off_policy_correction(
     std_scale: float = 0.5,
     generator: th.Generator | None = None,
     behaviour_log_probs: th.Tensor | None = None,
+    dtype: str = "float32",
 ) -> tuple[th.Tensor, th.Tensor]:
     """
     Relabel high-level goals with the candidate that best explains the stored low-level actions.
@@ -160,19 +174,79 @@ def off_policy_correction(
     :param generator: torch random generator for the Gaussian candidates
     :param behaviour_log_probs: ``-sum_i ||a_i - mu_beta(s_i, g_i)||^2`` of each window under the
         policy that collected it (same units as the scores), shape (B,); ``None``: the paper's argmax
+    :param dtype: ``"float32"``, or ``"bfloat16"``: all candidates are ranked under bfloat16 autocast and
+        the close calls decided in float32 (:func:`_bfloat16_choice`)
     :return: the corrected goals (B, G) and the index of the winning candidate (B,)
         (0: the original goal, 1: s_{t+c} - s_t, 2..: a Gaussian sample)
     """
     achieved_change = final_goal_dims - state_goal_dims[:, 0]
     candidates = correction_candidates(original_goals, achieved_change, half_range, n_samples, std_scale, generator)
+    window = (low_states, state_goal_dims, actions, lengths)
     with th.no_grad():
-        scores = candidate_log_probs(low_actor, low_states, state_goal_dims, actions, lengths, candidates)
-    if behaviour_log_probs is None:
-        best = scores.argmax(dim=0)
-    else:
-        best = importance_relabelling_choice(scores, behaviour_log_probs)
+        if dtype == "bfloat16":
+            best = _bfloat16_choice(low_actor, window, candidates, behaviour_log_probs)
+        else:
+            scores = candidate_log_probs(low_actor, *window, candidates)
+            if behaviour_log_probs is None:
+                best = scores.argmax(dim=0)
+            else:
+                best = importance_relabelling_choice(scores, behaviour_log_probs)
     corrected = candidates.gather(0, best.view(1, -1, 1).expand(1, -1, candidates.shape[-1])).squeeze(0)
     return corrected, best
+
+
+#: candidates of each window that the ``"bfloat16"`` correction scores again in float32
+BFLOAT16_RESCORED = 3
+
+
+def _bfloat16_choice(
+    low_actor: Callable[[th.Tensor], th.Tensor],
+    window: tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor],
+    candidates: th.Tensor,
+    behaviour_log_probs: th.Tensor | None,
+) -> th.Tensor:
+    """
+    The correction's choice with the candidates ranked in bfloat16 and the close calls decided in float32.
+
+    bfloat16 keeps 8 bits of mantissa: two candidates whose float32 scores differ by less than its
+    rounding error can swap. So:
+
+    1. all ``K`` candidates are scored under bfloat16 autocast (about a third of the float32 pass);
+    2. the best ``BFLOAT16_RESCORED`` of each window are scored again in float32; the gap between their
+       two scores is that window's measured bfloat16 error;
+    3. a window where another candidate's bfloat16 score is within twice that error of the float32 best
+       (a close call) has all its candidates scored in float32.
+
+    Equal float32 scores go to the lower candidate index, as ``argmax`` does. A low level that ignores
+    its goals makes every window a close call, and the cost that of the float32 correction.
+
+    :param low_actor: the current low-level actor
+    :param window: ``(low_states, state_goal_dims, actions, lengths)`` as in :func:`candidate_log_probs`
+    :param candidates: candidate goals, shape (K, B, G)
+    :param behaviour_log_probs: as in :func:`off_policy_correction`
+    :return: the index of the winning candidate, shape (B,)
+    """
+
+    def merit(scores: th.Tensor, rows: th.Tensor | slice = slice(None)) -> th.Tensor:  # what the choice maximises
+        if behaviour_log_probs is None:
+            return scores
+        return -((scores - behaviour_log_probs[rows].unsqueeze(0)) ** 2)
+
+    n_candidates, _batch_size, goal_dim = candidates.shape
+    rough = merit(candidate_log_probs(low_actor, *window, candidates, "bfloat16"))
+    top = rough.topk(min(BFLOAT16_RESCORED, n_candidates), dim=0).indices.sort(dim=0).values
+    top_candidates = candidates.gather(0, top.unsqueeze(-1).expand(-1, -1, goal_dim))
+    exact = merit(candidate_log_probs(low_actor, *window, top_candidates))
+    best_exact, best_in_top = exact.max(dim=0)
+    best = top.gather(0, best_in_top.unsqueeze(0)).squeeze(0)
+    error = (rough.gather(0, top) - exact).abs().amax(dim=0)
+    others = th.ones_like(rough, dtype=th.bool).scatter_(0, top, False)
+    close = ((rough >= (best_exact - 2 * error).unsqueeze(0)) & others).any(dim=0)
+    if bool(close.any()):
+        rows = close.nonzero().squeeze(1)
+        scores = candidate_log_probs(low_actor, *(part[rows] for part in window), candidates[:, rows])
+        best = best.index_copy(0, rows, merit(scores, rows).argmax(dim=0))
+    return best
 
 
 def importance_relabelling_choice(scores: th.Tensor, behaviour_log_probs: th.Tensor) -> th.Tensor:

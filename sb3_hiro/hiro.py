@@ -35,7 +35,7 @@ from stable_baselines3.td3.policies import TD3Policy
 from sb3_hiro import representation as goal_representations
 from sb3_hiro import variants
 from sb3_hiro.buffers import HierarchicalReplayBuffer
-from sb3_hiro.correction import CORRECTIONS
+from sb3_hiro.correction import CORRECTION_DTYPES, CORRECTIONS
 from sb3_hiro.dict_obs import DictLayout, SuccessInfo, check_goal_keys, dict_goal_spec, env_dict_goal_spec
 from sb3_hiro.goals import INTRINSIC_REWARDS, ArrayT, GoalSpec, LowLevelInput, goal_transition
 from sb3_hiro.policies import MlpPolicy, MultiInputPolicy
@@ -179,6 +179,11 @@ class HIRO(OffPolicyAlgorithm):
         and the behaviour low-level policy; costs one more low-level actor pass per env step)
     :param n_correction_samples: Gaussian candidates of the correction (10 candidates in all)
     :param correction_std_scale: their std in units of the goal half-range ("sampling", "importance")
+    :param correction_dtype: ``"float32"`` (the release) or ``"bfloat16"``: the low-level actor's pass
+        that scores the candidates (almost all of the correction's work) runs under bfloat16 autocast,
+        about 3x faster on a CPU with AVX-512 bf16; the winning candidate then differs from float32's
+        on a small share of windows where two candidates score almost alike (measured in
+        ``benchmarks/throughput.py``)
     :param intrinsic_reward: the low level's reward: ``"l2"`` (the paper's ``-||s + g - s'||``),
         ``"cosine"`` (FuN's ``cos(s' - s, g)``) or ``"sparse"`` (0 within ``sparse_reward_radius`` of
         the subgoal ``s + g``, else -1)
@@ -272,6 +277,7 @@ class HIRO(OffPolicyAlgorithm):
         correction: str | None = "sampling",
         n_correction_samples: int = 8,
         correction_std_scale: float = 0.5,
+        correction_dtype: str = "float32",
         intrinsic_reward: str = "l2",
         sparse_reward_radius: float = 1.0,
         low_relabel_fraction: float = 0.0,
@@ -350,6 +356,7 @@ class HIRO(OffPolicyAlgorithm):
         self.correction = correction
         self.n_correction_samples = n_correction_samples
         self.correction_std_scale = correction_std_scale
+        self.correction_dtype = correction_dtype
         self.intrinsic_reward = intrinsic_reward
         self.sparse_reward_radius = sparse_reward_radius
         self.low_relabel_fraction = low_relabel_fraction
@@ -415,6 +422,10 @@ class HIRO(OffPolicyAlgorithm):
             raise ValueError(f"`critic_weight_decay` must be a float >= 0, got {self.critic_weight_decay!r}")
         if not isinstance(self.handle_timeout_termination, (bool, np.bool_)):
             raise ValueError(f"`handle_timeout_termination` must be True or False, got {self.handle_timeout_termination!r}")
+        if self.correction_dtype not in CORRECTION_DTYPES:
+            raise ValueError(
+                f"Unknown correction_dtype={self.correction_dtype!r}; allowed values are {list(CORRECTION_DTYPES)}"
+            )
         if self.n_correction_samples < 0:
             raise ValueError(f"`n_correction_samples` must be >= 0, got {self.n_correction_samples}")
         if self.intrinsic_reward not in INTRINSIC_REWARDS:
@@ -631,6 +642,7 @@ class HIRO(OffPolicyAlgorithm):
                 correction=self.correction,
                 n_correction_samples=self.n_correction_samples,
                 correction_std_scale=self.correction_std_scale,
+                correction_dtype=self.correction_dtype,
                 goal_half_range=None if self.representation is None else self._goal_half_range,
             )
         self.high_replay_buffer.set_low_level_actor(self.policy.actor)
@@ -1391,6 +1403,7 @@ class HIRO(OffPolicyAlgorithm):
         low.device = high.device = self.device
         high.set_low_level_actor(self.policy.actor)
         high.correction = self.correction
+        high.correction_dtype = self.correction_dtype
         if self.representation is not None:
             high.low_input.representation = self._frozen_representation
         self.replay_buffer, self.high_replay_buffer = low, high

@@ -131,3 +131,99 @@ def test_buffer_wraps_around_and_samples_corrected_goals_in_range():
     assert sample.actions.shape == (64, 2)
     assert bool((sample.actions.abs() <= 1.0).all())  # scaled corrected goals
     assert set(buf.last_correction_stats) == {"original_goal_rate", "achieved_change_rate", "mean_shift"}
+
+
+def test_bfloat16_choice_equals_float32_when_every_candidate_is_rescored():
+    """With at most BFLOAT16_RESCORED candidates the float32 rescoring sees them all: same winner, both rules."""
+    from sb3_hiro.correction import BFLOAT16_RESCORED
+
+    actor = make_actor()
+    low_states, sg, actions, lengths, original, final = random_window()
+    half = th.tensor([1.0, 2.0])
+    behaviour = -th.rand(B) * 4
+    for behaviour_log_probs in (None, behaviour):
+        kwargs = dict(n_samples=BFLOAT16_RESCORED - 2, behaviour_log_probs=behaviour_log_probs)
+        fp32 = off_policy_correction(
+            actor, low_states, sg, actions, lengths, original, final, half, generator=th.Generator().manual_seed(3), **kwargs
+        )
+        bf16 = off_policy_correction(
+            actor,
+            low_states,
+            sg,
+            actions,
+            lengths,
+            original,
+            final,
+            half,
+            generator=th.Generator().manual_seed(3),
+            dtype="bfloat16",
+            **kwargs,
+        )
+        th.testing.assert_close(bf16[1], fp32[1])
+        th.testing.assert_close(bf16[0], fp32[0])
+
+
+def test_bfloat16_correction_agrees_with_float32_on_a_trained_model():
+    """The bfloat16 correction picks float32's candidate on >= 99 % of the windows of a model that has learned."""
+    from sb3_hiro import HIRO
+
+    model = HIRO(
+        "MlpPolicy",
+        "PointMaze-v0",
+        learning_starts=1000,
+        buffer_size=20_000,
+        high_buffer_size=2_000,
+        policy_kwargs=dict(net_arch=[64, 64]),
+        seed=0,
+        device="cpu",
+    )
+    model.learn(6000)
+    buffer = model.high_replay_buffer
+    windows = buffer.sample_windows(2000)
+    half = buffer.to_torch(buffer.goal_spec.half_range)
+    chosen = {}
+    for dtype in ("float32", "bfloat16"):
+        _, chosen[dtype] = off_policy_correction(
+            model.policy.actor,
+            windows.low_states,
+            windows.state_goal_dims,
+            windows.window_actions,
+            windows.window_lengths,
+            windows.goals,
+            windows.final_goal_dims,
+            half,
+            generator=th.Generator().manual_seed(0),
+            dtype=dtype,
+        )
+    agreement = float((chosen["float32"] == chosen["bfloat16"]).float().mean())
+    assert agreement >= 0.99, agreement
+
+
+def test_correction_dtype_is_checked_and_kept_by_save_and_load(tmp_path):
+    import pytest
+
+    from sb3_hiro import HIRO
+
+    with pytest.raises(ValueError, match=r"correction_dtype='float16'.*'float32', 'bfloat16'"):
+        HIRO("MlpPolicy", "PointMaze-v0", correction_dtype="float16")
+    model = HIRO(
+        "MlpPolicy",
+        "PointMaze-v0",
+        correction_dtype="bfloat16",
+        learning_starts=50,
+        buffer_size=500,
+        high_buffer_size=100,
+        batch_size=16,
+        policy_kwargs=dict(net_arch=[16]),
+        seed=0,
+        device="cpu",
+    )
+    model.learn(300)
+    assert model.high_replay_buffer.correction_dtype == "bfloat16"
+    model.save(tmp_path / "model")
+    model.save_replay_buffer(tmp_path / "buffers")
+    loaded = HIRO.load(tmp_path / "model", env=model.get_env(), device="cpu")
+    assert loaded.correction_dtype == "bfloat16"
+    loaded.load_replay_buffer(tmp_path / "buffers")
+    assert loaded.high_replay_buffer.correction_dtype == "bfloat16"
+    loaded.learn(100, reset_num_timesteps=False)
