@@ -362,7 +362,7 @@ def run(
     callback = Evaluate()
     if steps > model.num_timesteps:
         model.learn(steps - model.num_timesteps, callback=callback, log_interval=None, reset_num_timesteps=not resumed)
-    model.save(Path(out) / "models" / f"{name}_seed{seed}")
+    model.save(Path(out) / "models" / f"{name}_seed{seed}.zip")  # explicit: a tag such as _gamma0.95 has a dot
     if best_episodes > 0 and best["row"] is not None:
         write_best(
             type(model).load(best_model, env=env),

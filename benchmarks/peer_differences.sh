@@ -7,7 +7,9 @@
 # GROUP "differences" (default): the packaged entry and each remaining difference alone;
 # GROUP "peer": the peer's low-level exploration on the point (noise 1.0 on its +-1 / +-0.25 actions,
 # clipped), and all of the peer's settings at once; GROUP "followup": the burst row and GROUP "peer";
-# GROUP "hold": changes of the high level's learning meant to keep a solution once found.
+# GROUP "hold": changes of the high level's learning meant to keep a solution once found;
+# GROUP "low": changes meant to keep the low level stationary (a found solution is a pairing of both
+# levels, benchmarks/swap_levels.py); its runs keep the model of every evaluation (--checkpoint).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT="${1:-results/peer_differences}"
@@ -42,8 +44,16 @@ case "$GROUP" in
       "_hactor1e-4 high_actor_learning_rate=1e-4"
       "_hbatch256 high_batch_size=256"
     ) ;;
-  *) echo "unknown GROUP $GROUP (differences, peer, followup or hold)" >&2; exit 2 ;;
+  low)
+    VARIANTS=(
+      "_lowactor1e-4 actor_learning_rate=1e-4 high_actor_learning_rate=1e-3"
+      "_lowgamma0.95 gamma=0.95 high_gamma=0.99"
+    ) ;;
+  *) echo "unknown GROUP $GROUP (differences, peer, followup, hold or low)" >&2; exit 2 ;;
 esac
+if [ "$GROUP" = low ]; then
+  COMMON="$COMMON --checkpoint"
+fi
 jobs=()
 for seed in $SEEDS; do
   for variant in "${VARIANTS[@]}"; do

@@ -220,16 +220,20 @@ def full_buffers_peak_rss(env_id: str) -> float:
     return rss
 
 
-def matmul_peak_gflops(size: int = 1024, repeats: int = 20) -> float:
-    """This core's fp32 matmul rate (GFLOP/s) at the current torch thread count: a square matmul's best of ``repeats``."""
-    a, b = th.randn(size, size), th.randn(size, size)
+def matmul_peak_gflops(size: int = 1024, repeats: int = 20, rows: int | None = None) -> float:
+    """
+    This core's fp32 matmul rate (GFLOP/s) at the current torch thread count: the best of ``repeats``
+    products of a ``rows x size`` and a ``size x size`` matrix (``rows``: ``size``, a square matmul).
+    """
+    rows = size if rows is None else rows
+    a, b = th.randn(rows, size), th.randn(size, size)
     a @ b
     best = float("inf")
     for _ in range(repeats):
         start = time.perf_counter()
         a @ b
         best = min(best, time.perf_counter() - start)
-    return 2 * size**3 / best / 1e9
+    return 2 * rows * size**2 / best / 1e9
 
 
 def low_update_gflops(model: HIRO, repeats: int = 200) -> tuple[float, float, float]:
@@ -323,9 +327,13 @@ def main() -> None:
 
     flops, ms, gflops = low_update_gflops(model)
     peak = matmul_peak_gflops()
+    width = model.policy.actor.mu[2].in_features  # the hidden layers' width
+    at_batch = matmul_peak_gflops(width, repeats=200, rows=model.batch_size)
     print(
         f"low-level TD3 update: {flops / 1e6:.0f} MFLOP in {ms:.2f} ms = {gflops:.1f} GFLOP/s, "
-        f"{100 * gflops / peak:.0f}% of this core's fp32 matmul rate ({peak:.1f} GFLOP/s, 1024^2 matmul)"
+        f"{100 * gflops / peak:.0f}% of this core's fp32 matmul rate ({peak:.1f} GFLOP/s, 1024^2 matmul); "
+        f"a {model.batch_size} x {width} by {width} x {width} matmul alone, the update's largest, runs at "
+        f"{at_batch:.1f} GFLOP/s ({100 * at_batch / peak:.0f}%)"
     )
     batched, looped = correction_loop_ratio(model)
     print(

@@ -10,6 +10,7 @@ from types import ModuleType
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch as th
 
 import sb3_hiro_envs  # noqa: F401  (registers the envs)
 from sb3_hiro import HIRO
@@ -203,3 +204,61 @@ def test_lost_solutions_pairs_a_success_with_the_failure_after_it(tmp_path: Path
         f.write("algo,seed,step,success_rate,goal0_x\nhiro,0,10,0.0,1\nhiro,0,20,0.8,2\nhiro,0,30,0.1,3\nhiro,0,40,0.9,4\n")
     pairs = module.lost_pairs(str(tmp_path), 0.5)
     assert [(p["when"], p["step"]) for p in pairs] == [("before", "20"), ("after", "30")]
+
+
+def test_models_of_tags_with_a_dot_are_saved_as_zip(learning: ModuleType, tmp_path: Path) -> None:
+    learning.run(
+        "hiro",
+        "PointMaze-v0",
+        0,
+        200,
+        200,
+        1,
+        str(tmp_path),
+        overrides={"gamma": 0.95},
+        tag="_gamma0.95",
+        probe_trials=0,
+        best_episodes=0,
+    )
+    assert (tmp_path / "models" / "hiro_gamma0.95_seed0.zip").exists()
+
+
+def test_swap_levels_evaluates_the_four_pairings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import csv
+
+    spec = importlib.util.spec_from_file_location("swap_levels", ROOT / "benchmarks" / "swap_levels.py")
+    assert spec is not None and spec.loader is not None
+    swap = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(swap)
+    paths = []
+    for seed in (0, 1):
+        model = HIRO(
+            "MlpPolicy",
+            "PointMaze-v0",
+            learning_starts=50,
+            buffer_size=500,
+            high_buffer_size=100,
+            policy_kwargs=dict(net_arch=[16]),
+            seed=seed,
+        )
+        model.learn(100)
+        model.save(tmp_path / f"m{seed}.zip")
+        paths.append(str(tmp_path / f"m{seed}.zip"))
+    paired = swap.paired(paths[0], paths[1])
+    lost = HIRO.load(paths[1])
+    for name, param in paired.policy.state_dict().items():
+        assert th.equal(param, lost.policy.state_dict()[name])
+    for name, param in paired.high_policy.state_dict().items():
+        assert th.equal(param, HIRO.load(paths[0]).high_policy.state_dict()[name])
+    out = tmp_path / "swap.csv"
+    argv = ["swap_levels.py", "--found", paths[0], "--lost", paths[1], "--episodes", "1", "--out", str(out)]
+    monkeypatch.setattr(sys, "argv", argv)
+    swap.main()
+    with open(out) as f:
+        rows = list(csv.DictReader(f))
+    assert [(row["high_level"], row["low_level"]) for row in rows] == [
+        ("found", "found"),
+        ("found", "lost"),
+        ("lost", "found"),
+        ("lost", "lost"),
+    ]

@@ -95,6 +95,9 @@ def tiny(command: str) -> str:
     elif "benchmarks/peer_differences.sh" in command:
         sizes = "STEPS=300 SEEDS=0 EVAL_FREQ=300 EVAL_EPISODES=1 BEST_EPISODES=1 PROBE_TRIALS=1"
         command = f"{sizes} {command}"
+    elif "benchmarks/dict_envs.sh" in command:
+        sizes = "SEEDS=0 STEPS=300 EVAL_FREQ=300 ANT_STEPS=300 ANT_EVAL_FREQ=300 EVAL_EPISODES=1 BEST_EPISODES=1"
+        command = f"{sizes} {command}"
     elif "benchmarks/plot_trajectories.py" in command:
         command = _set(command, "--episodes", "1")
     return command
