@@ -58,6 +58,23 @@ def draw_layout(ax: Any, env: gym.Env) -> None:
     ax.set_aspect("equal")
 
 
+def draw_episode(ax: Any, model: HIRO, env: gym.Env, seed: int, title: str) -> bool:
+    """Draw the maze, one deterministic episode's path, its subgoals, the start and the target; returns its success."""
+    result = rollout(model, env, seed)
+    draw_layout(ax, env)
+    path, subgoals = result["positions"], result["subgoals"]
+    ax.plot(path[:, 0], path[:, 1], color="tab:blue", lw=1.5, label="agent")
+    ax.scatter(subgoals[:, 0], subgoals[:, 1], color="tab:orange", s=18, zorder=3, label="subgoals")
+    for n, (x, y) in enumerate(subgoals):
+        ax.annotate(str(n), (x, y), fontsize=6, color="tab:orange", xytext=(2, 2), textcoords="offset points")
+    target = env.unwrapped.target
+    ax.scatter([target[0]], [target[1]], marker="*", s=180, color="tab:green", zorder=4, label="target")
+    ax.scatter([path[0, 0]], [path[0, 1]], marker="o", s=40, color="black", zorder=4, label="start")
+    success = bool(result["info"].get("is_success", False))
+    ax.set_title(f"{title}: {'success' if success else 'no success'}", fontsize=9)
+    return success
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--model", required=True, help="a saved HIRO model (.zip)")
@@ -76,18 +93,7 @@ def main() -> None:
     env = gym.make(args.env, evaluate=True)
     fig, axes = plt.subplots(1, args.episodes, figsize=(4.2 * args.episodes, 4.2), squeeze=False)
     for k, ax in enumerate(axes[0]):
-        result = rollout(model, env, args.seed + k)
-        draw_layout(ax, env)
-        path, subgoals = result["positions"], result["subgoals"]
-        ax.plot(path[:, 0], path[:, 1], color="tab:blue", lw=1.5, label="agent")
-        ax.scatter(subgoals[:, 0], subgoals[:, 1], color="tab:orange", s=18, zorder=3, label="subgoals")
-        for n, (x, y) in enumerate(subgoals):
-            ax.annotate(str(n), (x, y), fontsize=6, color="tab:orange", xytext=(2, 2), textcoords="offset points")
-        target = env.unwrapped.target
-        ax.scatter([target[0]], [target[1]], marker="*", s=180, color="tab:green", zorder=4, label="target")
-        ax.scatter([path[0, 0]], [path[0, 1]], marker="o", s=40, color="black", zorder=4, label="start")
-        success = bool(result["info"].get("is_success", False))
-        ax.set_title(f"{args.env} episode {k}: {'success' if success else 'no success'}", fontsize=9)
+        draw_episode(ax, model, env, args.seed + k, f"{args.env} episode {k}")
     axes[0][0].legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     fig.savefig(args.out, dpi=100)

@@ -262,3 +262,18 @@ def test_swap_levels_evaluates_the_four_pairings(tmp_path: Path, monkeypatch: py
         ("lost", "found"),
         ("lost", "lost"),
     ]
+
+
+def test_swap_levels_pairs_the_best_and_final_models_of_runs_that_held(tmp_path: Path) -> None:
+    spec = importlib.util.spec_from_file_location("swap_levels", ROOT / "benchmarks" / "swap_levels.py")
+    assert spec is not None and spec.loader is not None
+    swap = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(swap)
+    (tmp_path / "best").mkdir()
+    header = "algo,seed,best_step,best_success_rate,reeval_episodes,reeval_success_rate\n"
+    for name, seed, reeval in (("hiro_x_seed1", 1, 0.9), ("hiro_x_seed2", 2, 0.2), ("td3_seed0", 0, 1.0)):
+        algo = name.rsplit("_seed", 1)[0]
+        (tmp_path / "best" / f"{name}.csv").write_text(header + f"{algo},{seed},10,1.0,50,{reeval}\n")
+    pairs = swap.run_pairs(str(tmp_path), 0.5)
+    models = tmp_path / "models"
+    assert pairs == [("hiro_x_seed1", 1, str(models / "hiro_x_seed1_best.zip"), str(models / "hiro_x_seed1.zip"))]
