@@ -112,6 +112,11 @@ def _saved_by_other_algorithm(path: str | pathlib.Path | io.BufferedIOBase) -> s
     return f"{who} (policy {policy_name}; HIRO's saved settings {list(_HIRO_SAVED_KEYS)} are missing)"
 
 
+def denormals_flushed() -> bool:
+    """Whether this thread flushes denormal floats to zero now (torch can set it, not read it)."""
+    return bool(th.tensor([1e-39], dtype=th.float32).mul(1.0).item() == 0.0)
+
+
 class HIRO(OffPolicyAlgorithm):
     """
     HIRO: HIerarchical Reinforcement learning with Off-policy correction.
@@ -222,6 +227,12 @@ class HIRO(OffPolicyAlgorithm):
         update, i.e. ``high_train_freq`` env steps, behind). Deterministic for a given seed. On the
         CPU, torch runs single-threaded per op during ``learn`` (restored after). ``False``: the
         release's strictly sequential schedule.
+    :param flush_denormal: during ``learn``, flush denormal floats to zero (``torch.set_flush_denormal``) in
+        the threads that train, restored after. Adam's second moments of units whose gradients stay
+        near 0 decay through the denormal range (below 1.2e-38) for thousands of steps, and the CPU
+        computes on denormals many times more slowly: 12 % of the low-level actor's Adam states were
+        denormal after 200k PointMaze steps, and a fused Adam step on denormal states took 26x longer.
+        Only values below 1.2e-38 change (to 0).
     :param action_noise: not used (HIRO's Gaussian exploration is set by ``exploration_noise``)
     :param replay_buffer_class: low-level replay buffer class (``None``: SB3's ``ReplayBuffer``)
     :param replay_buffer_kwargs: its keyword arguments
@@ -291,6 +302,7 @@ class HIRO(OffPolicyAlgorithm):
         critic_weight_decay: float = 0.0,
         handle_timeout_termination: bool = True,
         overlap_high_level: bool = True,
+        flush_denormal: bool = True,
         action_noise: ActionNoise | None = None,
         replay_buffer_class: type[ReplayBuffer] | None = None,
         replay_buffer_kwargs: dict[str, Any] | None = None,
@@ -370,6 +382,7 @@ class HIRO(OffPolicyAlgorithm):
         self.critic_weight_decay = critic_weight_decay
         self.handle_timeout_termination = handle_timeout_termination
         self.overlap_high_level = overlap_high_level
+        self.flush_denormal = flush_denormal
         self.high_policy_kwargs = high_policy_kwargs
         self._n_high_updates = 0
         self._high_update_marker: int | None = None
@@ -1237,6 +1250,7 @@ class HIRO(OffPolicyAlgorithm):
 
     def _high_level_updates(self, windows: list, first_update: int, gamma: float) -> list[dict[str, float]]:
         """The off-policy correction and TD3 update of each sampled batch of windows; returns their statistics."""
+        th.set_flush_denormal(self.flush_denormal)  # the setting is per thread: this may be the background one
         stats = []
         for i, batch in enumerate(windows):
             data, correction_stats = self.high_replay_buffer.relabel(batch, self._correction_actor, self._high_generator)
@@ -1279,6 +1293,9 @@ class HIRO(OffPolicyAlgorithm):
         if single_thread:
             # two threads of batch-100 matrix work on the cores beat intra-op parallelism of each
             th.set_num_threads(1)
+        flushing = denormals_flushed()
+        if self.flush_denormal:
+            th.set_flush_denormal(True)
         try:
             return super().learn(
                 total_timesteps=total_timesteps,
@@ -1292,6 +1309,7 @@ class HIRO(OffPolicyAlgorithm):
             self._join_high_updates()
             if single_thread:
                 th.set_num_threads(n_threads)
+            th.set_flush_denormal(flushing)
 
     def save(self, *args: Any, **kwargs: Any) -> None:
         self._join_high_updates()

@@ -499,3 +499,30 @@ def test_episode_bursts_update_both_levels_with_the_peers_counts():
         model._join_high_updates()
         assert model._n_updates == 25 * episode
         assert model._n_high_updates == 5 * episode
+
+
+@pytest.mark.parametrize("flush", [True, False])
+def test_learn_flushes_denormals_in_both_threads_and_restores_the_setting(flush: bool) -> None:
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from sb3_hiro.hiro import denormals_flushed
+
+    seen = {"main": set(), "high": set()}
+
+    class Record(BaseCallback):
+        def _on_step(self) -> bool:
+            seen["main"].add(denormals_flushed())
+            return True
+
+    model = make_model(flush_denormal=flush)
+    update = model.high_learner.update
+
+    def recorded(*args, **kwargs):
+        seen["high"].add(denormals_flushed())
+        return update(*args, **kwargs)
+
+    model.high_learner.update = recorded
+    assert not denormals_flushed()
+    model.learn(300, callback=Record())
+    assert seen == {"main": {flush}, "high": {flush}}
+    assert not denormals_flushed()  # as before learn
