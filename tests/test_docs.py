@@ -64,6 +64,8 @@ def _append(command: str, extra: str) -> str:
 def tiny(command: str) -> str:
     """The command with its step counts, evaluations, trials and seeds made tiny; nothing else changes."""
     command = INSTALL.sub("", command).strip()
+    # the model a --checkpoint run kept at evaluation N: the tiny runs evaluate (and keep a model) at step 300
+    command = re.sub(r"_step\d+\.zip", "_step300.zip", command)
     if "sb3_hiro.train" in command or "sb3-hiro-train" in command:
         for flag, value in (("-n", "300"), ("--eval-episodes", "1"), ("--n-evaluations", "1"), ("--n-trials", "1")):
             command = _set(command, flag, value, add=flag == "-n")
