@@ -7,11 +7,14 @@ and a later one that no longer does (``--lost``), this evaluates, with ``learnin
 a low level taken from either model. If the found high level with the lost low level fails, the low
 level's change broke the solution; if the lost high level with the found low level fails, the high
 level's did. ``--runs`` does it for every run of ``learning.py`` output folders whose best evaluation
-held on re-evaluation: its best model against its final one.
+held on re-evaluation: its best model against its final one; ``--after-success`` for every success
+of runs that kept the model of each evaluation (``learning.py --checkpoint``), against the next
+evaluation that fell below it.
 
 Usage::
 
     python benchmarks/swap_levels.py --runs results/x --episodes 10 --out results/x/swap_levels.csv
+    python benchmarks/swap_levels.py --after-success results/x --episodes 10 --out results/x/swap_next.csv
     python benchmarks/swap_levels.py --env PointMaze-v0 --found results/x/checkpoints/hiro_seed0_step50000.zip \\
         --lost results/x/checkpoints/hiro_seed0_step75000.zip --episodes 20 --out results/x/swap_seed0.csv
 """
@@ -20,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import itertools
 import os
 import sys
 from pathlib import Path
@@ -86,6 +90,27 @@ def run_pairs(runs: str, min_best: float) -> list[tuple[str, int, str, str]]:
     return pairs
 
 
+def next_evaluation_pairs(out: str, min_best: float) -> list[tuple[str, int, str, str]]:
+    """
+    In a ``learning.py --checkpoint`` output folder, each HIRO evaluation with success of at least
+    ``min_best`` followed by one below it: (run and steps, seed, the model of that evaluation, the next's).
+    """
+    pairs = []
+    for run_csv in sorted(Path(out, "runs").glob("*_seed*.csv")):
+        with open(run_csv, newline="") as f:
+            rows = [row for row in csv.DictReader(f) if row["algo"].startswith("hiro")]
+        for found, lost in itertools.pairwise(rows):
+            if float(found["success_rate"]) >= min_best > float(lost["success_rate"]):
+                model = Path(out, "checkpoints", run_csv.stem)
+                pairs.append((
+                    f"{run_csv.stem} {found['step']} -> {lost['step']}",
+                    int(found["seed"]),
+                    f"{model}_step{found['step']}.zip",
+                    f"{model}_step{lost['step']}.zip",
+                ))  # fmt: skip
+    return pairs
+
+
 def write_csv(rows: list[dict], path: str) -> None:
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     with open(path, "w", newline="") as f:
@@ -105,7 +130,15 @@ def main() -> None:
         help="instead of --found/--lost: learning.py output folders; each HIRO run whose best evaluation, re-evaluated, "
         "reached --min-best is paired as its best model (found) and its final one (lost)",
     )
-    parser.add_argument("--min-best", type=float, default=0.5, help="with --runs: the re-evaluated success a best must reach")
+    parser.add_argument(
+        "--after-success",
+        nargs="+",
+        help="instead: learning.py --checkpoint output folders; each evaluation that reached --min-best is paired with "
+        "the next one if that fell below it (the models of both evaluations)",
+    )
+    parser.add_argument(
+        "--min-best", type=float, default=0.5, help="the success a best (--runs) or an evaluation (--after-success) must reach"
+    )
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0, help="the evaluation's seed (learning.py: the run's seed)")
     parser.add_argument("--out", default=None, help="CSV to write (one row per pairing)")
@@ -113,17 +146,19 @@ def main() -> None:
     args = parser.parse_args()
     import sb3_hiro_envs  # noqa: F401  registers the envs
 
-    if args.runs:
+    if args.runs or args.after_success:
         rows = []
-        for folder in args.runs:
-            for name, seed, found, lost in run_pairs(folder, args.min_best):
+        folders = [(folder, run_pairs) for folder in args.runs or []]
+        folders += [(folder, next_evaluation_pairs) for folder in args.after_success or []]
+        for folder, pairing in folders:
+            for name, seed, found, lost in pairing(folder, args.min_best):
                 print(f"== {folder}: {name}", flush=True)
                 rows += [{"run": name, "seed": seed, **row} for row in swap(args.env, found, lost, args.episodes, seed)[0]]
         if rows and args.out:
             write_csv(rows, args.out)
         return
     if not (args.found and args.lost):
-        parser.error("give --found and --lost, or --runs")
+        parser.error("give --found and --lost, --runs or --after-success")
     rows, pairings = swap(args.env, args.found, args.lost, args.episodes, args.seed)
     if args.plot:
         plot(args, pairings)

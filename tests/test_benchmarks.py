@@ -277,3 +277,17 @@ def test_swap_levels_pairs_the_best_and_final_models_of_runs_that_held(tmp_path:
     pairs = swap.run_pairs(str(tmp_path), 0.5)
     models = tmp_path / "models"
     assert pairs == [("hiro_x_seed1", 1, str(models / "hiro_x_seed1_best.zip"), str(models / "hiro_x_seed1.zip"))]
+
+
+def test_swap_levels_pairs_each_success_with_the_next_evaluation(tmp_path: Path) -> None:
+    spec = importlib.util.spec_from_file_location("swap_levels", ROOT / "benchmarks" / "swap_levels.py")
+    assert spec is not None and spec.loader is not None
+    swap = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(swap)
+    (tmp_path / "runs").mkdir()
+    rows = "".join(f"hiro_x,3,{step},{success}\n" for step, success in ((10, 0.0), (20, 0.9), (30, 0.6), (40, 0.1), (50, 1.0)))
+    (tmp_path / "runs" / "hiro_x_seed3.csv").write_text("algo,seed,step,success_rate\n" + rows)
+    model = tmp_path / "checkpoints" / "hiro_x_seed3"
+    assert swap.next_evaluation_pairs(str(tmp_path), 0.5) == [
+        ("hiro_x_seed3 30 -> 40", 3, f"{model}_step30.zip", f"{model}_step40.zip")
+    ]
