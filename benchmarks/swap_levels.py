@@ -58,6 +58,7 @@ def plot(args: argparse.Namespace, pairings: list[tuple[str, str, str]]) -> None
         env.close()
     axes[0][0].legend(fontsize=7, loc="lower right")
     fig.tight_layout()
+    os.makedirs(os.path.dirname(os.path.abspath(args.plot)), exist_ok=True)
     fig.savefig(args.plot, dpi=100)
     print(f"wrote {args.plot}")
 
