@@ -6,6 +6,7 @@ import copy
 import dataclasses
 import io
 import pathlib
+import threading
 from collections.abc import Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, ClassVar, TypeVar
@@ -112,6 +113,10 @@ def _saved_by_other_algorithm(path: str | pathlib.Path | io.BufferedIOBase) -> s
     return f"{who} (policy {policy_name}; HIRO's saved settings {list(_HIRO_SAVED_KEYS)} are missing)"
 
 
+#: the name of the background thread of the high level's correction and updates (``overlap_high_level``)
+HIGH_LEVEL_THREAD = "hiro-high-level"
+
+
 def denormals_flushed() -> bool:
     """Whether this thread flushes denormal floats to zero now (torch can set it, not read it)."""
     return bool(th.tensor([1e-39], dtype=th.float32).mul(1.0).item() == 0.0)
@@ -184,11 +189,12 @@ class HIRO(OffPolicyAlgorithm):
         and the behaviour low-level policy; costs one more low-level actor pass per env step)
     :param n_correction_samples: Gaussian candidates of the correction (10 candidates in all)
     :param correction_std_scale: their std in units of the goal half-range ("sampling", "importance")
-    :param correction_dtype: ``"float32"`` (the release) or ``"bfloat16"``: the low-level actor's pass
-        that scores the candidates (almost all of the correction's work) runs under bfloat16 autocast,
-        about 3x faster on a CPU with AVX-512 bf16; the winning candidate then differs from float32's
-        on a small share of windows where two candidates score almost alike (measured in
-        ``benchmarks/throughput.py``)
+    :param correction_dtype: ``"float32"`` (the release) or ``"bfloat16"``: the candidates are ranked by
+        the low-level actor under bfloat16 autocast (its pass is almost all of the correction's work,
+        and 3x faster on a CPU with AVX-512 bf16), and the close calls are decided in float32
+        (:func:`sb3_hiro.correction._bfloat16_choice`). It picked float32's candidate on 100 % of the
+        windows of trained PointMaze models, and corrected an Ant batch 1.3x faster; on small networks
+        ([64, 64]) it is slower (``benchmarks/correction_dtype.py``)
     :param intrinsic_reward: the low level's reward: ``"l2"`` (the paper's ``-||s + g - s'||``),
         ``"cosine"`` (FuN's ``cos(s' - s, g)``) or ``"sparse"`` (0 within ``sparse_reward_radius`` of
         the subgoal ``s + g``, else -1)
@@ -1245,12 +1251,13 @@ class HIRO(OffPolicyAlgorithm):
         self._copy_parameters(self.high_policy.actor, self._acting_high_actor)
         self._copy_parameters(self.policy.actor, self._correction_actor)
         if self._high_executor is None:
-            self._high_executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix="hiro-high-level")
+            self._high_executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix=HIGH_LEVEL_THREAD)
         self._high_job = self._high_executor.submit(self._high_level_updates, windows, first_update, gamma)
 
     def _high_level_updates(self, windows: list, first_update: int, gamma: float) -> list[dict[str, float]]:
         """The off-policy correction and TD3 update of each sampled batch of windows; returns their statistics."""
-        th.set_flush_denormal(self.flush_denormal)  # the setting is per thread: this may be the background one
+        if threading.current_thread().name.startswith(HIGH_LEVEL_THREAD):  # the setting is per thread
+            th.set_flush_denormal(self.flush_denormal)
         stats = []
         for i, batch in enumerate(windows):
             data, correction_stats = self.high_replay_buffer.relabel(batch, self._correction_actor, self._high_generator)

@@ -501,8 +501,9 @@ def test_episode_bursts_update_both_levels_with_the_peers_counts():
         assert model._n_high_updates == 5 * episode
 
 
+@pytest.mark.parametrize("overlap", [True, False])
 @pytest.mark.parametrize("flush", [True, False])
-def test_learn_flushes_denormals_in_both_threads_and_restores_the_setting(flush: bool) -> None:
+def test_learn_flushes_denormals_in_both_threads_and_restores_the_setting(flush: bool, overlap: bool) -> None:
     from stable_baselines3.common.callbacks import BaseCallback
 
     from sb3_hiro.hiro import denormals_flushed
@@ -514,7 +515,7 @@ def test_learn_flushes_denormals_in_both_threads_and_restores_the_setting(flush:
             seen["main"].add(denormals_flushed())
             return True
 
-    model = make_model(flush_denormal=flush)
+    model = make_model(flush_denormal=flush, overlap_high_level=overlap)
     update = model.high_learner.update
 
     def recorded(*args, **kwargs):
