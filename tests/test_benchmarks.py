@@ -28,6 +28,16 @@ def learning() -> ModuleType:
     return module
 
 
+@pytest.fixture(scope="module")
+def swap() -> ModuleType:
+    """benchmarks/swap_levels.py, loaded as a module."""
+    spec = importlib.util.spec_from_file_location("swap_levels", ROOT / "benchmarks" / "swap_levels.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def test_every_hiro_row_builds_on_pointmaze(learning: ModuleType) -> None:
     params = {**learning.hiro_hyperparams("PointMaze-v0"), "buffer_size": 1000, "high_buffer_size": 1000}
     for algo, row in learning.ALGOS.items():
@@ -223,13 +233,9 @@ def test_models_of_tags_with_a_dot_are_saved_as_zip(learning: ModuleType, tmp_pa
     assert (tmp_path / "models" / "hiro_gamma0.95_seed0.zip").exists()
 
 
-def test_swap_levels_evaluates_the_four_pairings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_swap_levels_evaluates_the_four_pairings(swap: ModuleType, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import csv
 
-    spec = importlib.util.spec_from_file_location("swap_levels", ROOT / "benchmarks" / "swap_levels.py")
-    assert spec is not None and spec.loader is not None
-    swap = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(swap)
     paths = []
     for seed in (0, 1):
         model = HIRO(
@@ -264,11 +270,7 @@ def test_swap_levels_evaluates_the_four_pairings(tmp_path: Path, monkeypatch: py
     ]
 
 
-def test_swap_levels_pairs_the_best_and_final_models_of_runs_that_held(tmp_path: Path) -> None:
-    spec = importlib.util.spec_from_file_location("swap_levels", ROOT / "benchmarks" / "swap_levels.py")
-    assert spec is not None and spec.loader is not None
-    swap = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(swap)
+def test_swap_levels_pairs_the_best_and_final_models_of_runs_that_held(swap: ModuleType, tmp_path: Path) -> None:
     (tmp_path / "best").mkdir()
     header = "algo,seed,best_step,best_success_rate,reeval_episodes,reeval_success_rate\n"
     for name, seed, reeval in (("hiro_x_seed1", 1, 0.9), ("hiro_x_seed2", 2, 0.2), ("td3_seed0", 0, 1.0)):
@@ -279,11 +281,7 @@ def test_swap_levels_pairs_the_best_and_final_models_of_runs_that_held(tmp_path:
     assert pairs == [("hiro_x_seed1", 1, str(models / "hiro_x_seed1_best.zip"), str(models / "hiro_x_seed1.zip"))]
 
 
-def test_swap_levels_pairs_each_success_with_the_next_evaluation(tmp_path: Path) -> None:
-    spec = importlib.util.spec_from_file_location("swap_levels", ROOT / "benchmarks" / "swap_levels.py")
-    assert spec is not None and spec.loader is not None
-    swap = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(swap)
+def test_swap_levels_pairs_each_success_with_the_next_evaluation(swap: ModuleType, tmp_path: Path) -> None:
     (tmp_path / "runs").mkdir()
     rows = "".join(f"hiro_x,3,{step},{success}\n" for step, success in ((10, 0.0), (20, 0.9), (30, 0.6), (40, 0.1), (50, 1.0)))
     (tmp_path / "runs" / "hiro_x_seed3.csv").write_text("algo,seed,step,success_rate\n" + rows)

@@ -143,22 +143,13 @@ def test_bfloat16_choice_equals_float32_when_every_candidate_is_rescored():
     behaviour = -th.rand(B) * 4
     for behaviour_log_probs in (None, behaviour):
         kwargs = dict(n_samples=BFLOAT16_RESCORED - 2, behaviour_log_probs=behaviour_log_probs)
-        fp32 = off_policy_correction(
-            actor, low_states, sg, actions, lengths, original, final, half, generator=th.Generator().manual_seed(3), **kwargs
-        )
-        bf16 = off_policy_correction(
-            actor,
-            low_states,
-            sg,
-            actions,
-            lengths,
-            original,
-            final,
-            half,
-            generator=th.Generator().manual_seed(3),
-            dtype="bfloat16",
-            **kwargs,
-        )
+        fp32, bf16 = (
+            off_policy_correction(
+                actor, low_states, sg, actions, lengths, original, final, half,
+                generator=th.Generator().manual_seed(3), dtype=dtype, **kwargs,
+            )
+            for dtype in ("float32", "bfloat16")
+        )  # fmt: skip
         th.testing.assert_close(bf16[1], fp32[1])
         th.testing.assert_close(bf16[0], fp32[0])
 
