@@ -65,9 +65,22 @@ def td3_update(
     policy.critic.optimizer.step()
     actor_loss_value = None
     if update_actor:
-        actor_loss = -policy.critic.q1_forward(data.observations, policy.actor(data.observations)).mean()
-        policy.actor.optimizer.zero_grad(set_to_none=True)
-        actor_loss.backward()
+        # the actor's loss back-propagates through the critic to the actions only: the critic's own
+        # weight gradients (which SB3's TD3 computes here and then discards) are not computed
+        # (a features extractor shared with the actor keeps its gradients: it is the actor's too)
+        actor_parameters = {id(param) for param in policy.actor.parameters()}
+        critic_parameters = [
+            param for param in policy.critic.parameters() if param.requires_grad and id(param) not in actor_parameters
+        ]
+        for param in critic_parameters:
+            param.requires_grad_(False)
+        try:
+            actor_loss = -policy.critic.q1_forward(data.observations, policy.actor(data.observations)).mean()
+            policy.actor.optimizer.zero_grad(set_to_none=True)
+            actor_loss.backward()
+        finally:
+            for param in critic_parameters:
+                param.requires_grad_(True)
         policy.actor.optimizer.step()
         polyak_update(policy.critic.parameters(), policy.critic_target.parameters(), tau)
         polyak_update(policy.actor.parameters(), policy.actor_target.parameters(), tau)
