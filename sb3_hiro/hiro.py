@@ -40,7 +40,7 @@ from sb3_hiro.correction import CORRECTION_DTYPES, CORRECTIONS
 from sb3_hiro.dict_obs import DictLayout, SuccessInfo, check_goal_keys, dict_goal_spec, env_dict_goal_spec
 from sb3_hiro.goals import INTRINSIC_REWARDS, ArrayT, GoalSpec, LowLevelInput, goal_transition
 from sb3_hiro.policies import MlpPolicy, MultiInputPolicy
-from sb3_hiro.td3_learner import CRITIC_LOSSES, TD3Learner, td3_update
+from sb3_hiro.td3_learner import CRITIC_LOSSES, UPDATE_DTYPES, TD3Learner, td3_update
 
 SelfHIRO = TypeVar("SelfHIRO", bound="HIRO")
 
@@ -74,6 +74,16 @@ def _positive(name: str, value: float, integer: bool = False) -> None:
 
 #: saved parameters that only a HIRO model has
 _HIRO_SAVED_KEYS = ("c", "high_buffer_size", "high_train_freq")
+
+
+def _one_of(name: str, value: Any, allowed: Any) -> None:
+    """Raise a ValueError naming the argument, its value and the allowed values if ``value`` is not one of them."""
+    try:
+        known = value in allowed
+    except TypeError:  # an unhashable value (a list, say) is none of them
+        known = False
+    if not known:
+        raise ValueError(f"Unknown {name}={value!r}; allowed values are {list(allowed)}")
 
 
 def _saved_by_other_algorithm(path: str | pathlib.Path | io.BufferedIOBase) -> str | None:
@@ -195,6 +205,11 @@ class HIRO(OffPolicyAlgorithm):
         (:func:`sb3_hiro.correction._bfloat16_choice`). It picked float32's candidate on 100 % of the
         windows of trained PointMaze models, and corrected an Ant batch 1.3x faster; on small networks
         ([64, 64]) it is slower (``benchmarks/correction_dtype.py``)
+    :param update_dtype: ``"float32"`` (the release) or ``"bfloat16"``: both levels' TD3 updates run their
+        networks' forward passes under bfloat16 autocast, so that their matrix products (and those of
+        the backward passes) are bfloat16; parameters, gradients, Adam states and losses stay float32.
+        It changes the arithmetic, so runs differ from float32 ones (``benchmarks/throughput.py
+        --update-dtype`` for the speed; RESULTS.md for what is known of the learning)
     :param intrinsic_reward: the low level's reward: ``"l2"`` (the paper's ``-||s + g - s'||``),
         ``"cosine"`` (FuN's ``cos(s' - s, g)``) or ``"sparse"`` (0 within ``sparse_reward_radius`` of
         the subgoal ``s + g``, else -1)
@@ -295,6 +310,7 @@ class HIRO(OffPolicyAlgorithm):
         n_correction_samples: int = 8,
         correction_std_scale: float = 0.5,
         correction_dtype: str = "float32",
+        update_dtype: str = "float32",
         intrinsic_reward: str = "l2",
         sparse_reward_radius: float = 1.0,
         low_relabel_fraction: float = 0.0,
@@ -375,6 +391,7 @@ class HIRO(OffPolicyAlgorithm):
         self.n_correction_samples = n_correction_samples
         self.correction_std_scale = correction_std_scale
         self.correction_dtype = correction_dtype
+        self.update_dtype = update_dtype
         self.intrinsic_reward = intrinsic_reward
         self.sparse_reward_radius = sparse_reward_radius
         self.low_relabel_fraction = low_relabel_fraction
@@ -431,26 +448,23 @@ class HIRO(OffPolicyAlgorithm):
         _positive("high_buffer_size", self.high_buffer_size, integer=True)
         if self.high_batch_size is not None:
             _positive("high_batch_size", self.high_batch_size, integer=True)
-        if self.correction not in CORRECTIONS:
-            raise ValueError(f"Unknown correction={self.correction!r}; allowed values are {list(CORRECTIONS)}")
-        if self.critic_loss not in CRITIC_LOSSES:
-            raise ValueError(f"Unknown critic_loss={self.critic_loss!r}; allowed values are {list(CRITIC_LOSSES)}")
+        for name, allowed in (
+            ("correction", CORRECTIONS),
+            ("critic_loss", CRITIC_LOSSES),
+            ("correction_dtype", CORRECTION_DTYPES),
+            ("update_dtype", UPDATE_DTYPES),
+            ("intrinsic_reward", INTRINSIC_REWARDS),
+            ("goal_representation", goal_representations.GOAL_REPRESENTATIONS),
+        ):
+            _one_of(name, getattr(self, name), allowed)
         if isinstance(self.critic_weight_decay, bool) or not (
             isinstance(self.critic_weight_decay, (int, float, np.floating, np.integer)) and self.critic_weight_decay >= 0
         ):
             raise ValueError(f"`critic_weight_decay` must be a float >= 0, got {self.critic_weight_decay!r}")
         if not isinstance(self.handle_timeout_termination, (bool, np.bool_)):
             raise ValueError(f"`handle_timeout_termination` must be True or False, got {self.handle_timeout_termination!r}")
-        if self.correction_dtype not in CORRECTION_DTYPES:
-            raise ValueError(
-                f"Unknown correction_dtype={self.correction_dtype!r}; allowed values are {list(CORRECTION_DTYPES)}"
-            )
         if self.n_correction_samples < 0:
             raise ValueError(f"`n_correction_samples` must be >= 0, got {self.n_correction_samples}")
-        if self.intrinsic_reward not in INTRINSIC_REWARDS:
-            raise ValueError(
-                f"Unknown intrinsic_reward={self.intrinsic_reward!r}; allowed values are {list(INTRINSIC_REWARDS)}"
-            )
         _positive("sparse_reward_radius", self.sparse_reward_radius)
         _positive("pretrain_goal_std_scale", self.pretrain_goal_std_scale)
         if not 0.0 <= self.low_relabel_fraction <= 1.0:
@@ -461,11 +475,6 @@ class HIRO(OffPolicyAlgorithm):
             raise ValueError(
                 f"low_relabel_fraction={self.low_relabel_fraction} needs replay_buffer_class=None or a "
                 f"sb3_hiro.variants.GoalRelabelReplayBuffer, got {self.replay_buffer_class.__name__}"
-            )
-        if self.goal_representation not in goal_representations.GOAL_REPRESENTATIONS:
-            raise ValueError(
-                f"Unknown goal_representation={self.goal_representation!r}; "
-                f"allowed values are {list(goal_representations.GOAL_REPRESENTATIONS)}"
             )
         if self.goal_representation == "learned" and not (
             self.replay_buffer_class is None
@@ -723,6 +732,7 @@ class HIRO(OffPolicyAlgorithm):
                 tau=self.tau,
                 critic_loss=self.critic_loss,
                 critic_weight_decay=float(self.critic_weight_decay),
+                update_dtype=self.update_dtype,
             )
             for policy, level, prefix, critic_lr, actor_lr in (
                 (self.policy, "low", "", self.lr_schedule, self.actor_learning_rate),
