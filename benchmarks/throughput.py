@@ -41,7 +41,6 @@ from stable_baselines3.common.noise import NormalActionNoise
 import sb3_hiro  # registers the envs
 import sb3_hiro.buffers
 from sb3_hiro import HIRO, candidate_log_probs, correction_candidates, off_policy_correction
-from sb3_hiro.td3_learner import UPDATE_DTYPES
 
 #: the release's ant goal spec, for Gymnasium's Ant-v5 with x, y kept in the observation
 ANT_V5_SPEC = {
@@ -259,28 +258,6 @@ def low_update_gflops(model: HIRO, repeats: int = 200) -> tuple[float, float, fl
     return flops, 1000 * seconds, flops / seconds / 1e9
 
 
-def low_update_dtype_comparison(model: HIRO, repeats: int = 5, updates: int = 100) -> dict[str, float]:
-    """
-    Milliseconds per low-level TD3 update with each ``update_dtype``, on the same sampled batches:
-    the best of ``repeats`` blocks of ``updates`` updates, the dtypes' blocks interleaved.
-    """
-    batches = [model.replay_buffer.sample(model.batch_size) for _ in range(8)]
-    learner = model.low_learner
-    saved = learner.autocast_dtype
-    best = {dtype: float("inf") for dtype in UPDATE_DTYPES}
-    try:
-        for _ in range(repeats):
-            for dtype, autocast_dtype in UPDATE_DTYPES.items():
-                learner.autocast_dtype = autocast_dtype
-                start = time.perf_counter()
-                for i in range(updates):
-                    learner.update(batches[i % len(batches)], model.gamma, update_actor=(i + 1) % model.policy_delay == 0)
-                best[dtype] = min(best[dtype], 1000 * (time.perf_counter() - start) / updates)
-    finally:
-        learner.autocast_dtype = saved
-    return best
-
-
 def git_commit() -> str:
     try:
         out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
@@ -308,12 +285,6 @@ def main() -> None:
         choices=["float32", "bfloat16"],
         help="HIRO's correction_dtype in the timed runs",
     )
-    parser.add_argument(
-        "--update-dtype",
-        default="float32",
-        choices=list(UPDATE_DTYPES),
-        help="HIRO's update_dtype (both levels' TD3 updates) in the timed runs",
-    )
     args = parser.parse_args()
     if args.one_core:
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
@@ -331,9 +302,7 @@ def main() -> None:
     rows = []
     for repeat in range(args.repeats):
         td3 = steps_per_second(make_td3(args.env, args.warmup, repeat), args.warmup, args.steps)
-        model = make_hiro(
-            args.env, args.warmup, repeat, correction_dtype=args.correction_dtype, update_dtype=args.update_dtype
-        )
+        model = make_hiro(args.env, args.warmup, repeat, correction_dtype=args.correction_dtype)
         hiro = steps_per_second(model, args.warmup, args.steps)
         rows.append({"repeat": repeat, "td3_steps_per_s": round(td3, 1), "hiro_steps_per_s": round(hiro, 1)})
         print(f"repeat {repeat}: TD3 {td3:.1f} steps/s, HIRO {hiro:.1f} steps/s, ratio HIRO/TD3 {hiro / td3:.2f}", flush=True)
@@ -365,12 +334,6 @@ def main() -> None:
         f"{100 * gflops / peak:.0f}% of this core's fp32 matmul rate ({peak:.1f} GFLOP/s, 1024^2 matmul); "
         f"a {model.batch_size} x {width} by {width} x {width} matmul alone, the update's largest, runs at "
         f"{at_batch:.1f} GFLOP/s ({100 * at_batch / peak:.0f}%)"
-    )
-    update_ms = low_update_dtype_comparison(model)
-    print(
-        "low-level TD3 update, interleaved: "
-        + ", ".join(f"update_dtype={dtype!r} {ms:.2f} ms" for dtype, ms in update_ms.items())
-        + f" (bfloat16 {update_ms['float32'] / update_ms['bfloat16']:.2f}x faster)"
     )
     batched, looped = correction_loop_ratio(model)
     print(

@@ -40,7 +40,7 @@ from sb3_hiro.correction import CORRECTION_DTYPES, CORRECTIONS
 from sb3_hiro.dict_obs import DictLayout, SuccessInfo, check_goal_keys, dict_goal_spec, env_dict_goal_spec
 from sb3_hiro.goals import INTRINSIC_REWARDS, ArrayT, GoalSpec, LowLevelInput, goal_transition
 from sb3_hiro.policies import MlpPolicy, MultiInputPolicy
-from sb3_hiro.td3_learner import CRITIC_LOSSES, UPDATE_DTYPES, TD3Learner, td3_update
+from sb3_hiro.td3_learner import CRITIC_LOSSES, TD3Learner, td3_update
 
 SelfHIRO = TypeVar("SelfHIRO", bound="HIRO")
 
@@ -205,11 +205,6 @@ class HIRO(OffPolicyAlgorithm):
         (:func:`sb3_hiro.correction._bfloat16_choice`). It picked float32's candidate on 100 % of the
         windows of trained PointMaze models, and corrected an Ant batch 1.3x faster; on small networks
         ([64, 64]) it is slower (``benchmarks/correction_dtype.py``)
-    :param update_dtype: ``"float32"`` (the release) or ``"bfloat16"``: both levels' TD3 updates run their
-        networks' forward passes under bfloat16 autocast, so that their matrix products (and those of
-        the backward passes) are bfloat16; parameters, gradients, Adam states and losses stay float32.
-        It changes the arithmetic, so runs differ from float32 ones (``benchmarks/throughput.py
-        --update-dtype`` for the speed; RESULTS.md for what is known of the learning)
     :param intrinsic_reward: the low level's reward: ``"l2"`` (the paper's ``-||s + g - s'||``),
         ``"cosine"`` (FuN's ``cos(s' - s, g)``) or ``"sparse"`` (0 within ``sparse_reward_radius`` of
         the subgoal ``s + g``, else -1)
@@ -310,7 +305,6 @@ class HIRO(OffPolicyAlgorithm):
         n_correction_samples: int = 8,
         correction_std_scale: float = 0.5,
         correction_dtype: str = "float32",
-        update_dtype: str = "float32",
         intrinsic_reward: str = "l2",
         sparse_reward_radius: float = 1.0,
         low_relabel_fraction: float = 0.0,
@@ -391,7 +385,6 @@ class HIRO(OffPolicyAlgorithm):
         self.n_correction_samples = n_correction_samples
         self.correction_std_scale = correction_std_scale
         self.correction_dtype = correction_dtype
-        self.update_dtype = update_dtype
         self.intrinsic_reward = intrinsic_reward
         self.sparse_reward_radius = sparse_reward_radius
         self.low_relabel_fraction = low_relabel_fraction
@@ -452,7 +445,6 @@ class HIRO(OffPolicyAlgorithm):
             ("correction", CORRECTIONS),
             ("critic_loss", CRITIC_LOSSES),
             ("correction_dtype", CORRECTION_DTYPES),
-            ("update_dtype", UPDATE_DTYPES),
             ("intrinsic_reward", INTRINSIC_REWARDS),
             ("goal_representation", goal_representations.GOAL_REPRESENTATIONS),
         ):
@@ -732,7 +724,6 @@ class HIRO(OffPolicyAlgorithm):
                 tau=self.tau,
                 critic_loss=self.critic_loss,
                 critic_weight_decay=float(self.critic_weight_decay),
-                update_dtype=self.update_dtype,
             )
             for policy, level, prefix, critic_lr, actor_lr in (
                 (self.policy, "low", "", self.lr_schedule, self.actor_learning_rate),

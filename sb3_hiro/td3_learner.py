@@ -20,10 +20,6 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.td3.policies import TD3Policy
 from torch.nn import functional as F
 
-#: the dtypes of the updates' matrix products (``HIRO(update_dtype=...)``): float32, or bfloat16 under
-#: autocast (parameters, gradients, Adam states and losses stay float32)
-UPDATE_DTYPES: dict[str, th.dtype | None] = {"float32": None, "bfloat16": th.bfloat16}
-
 #: the critic losses: the release's Huber (delta 1) and SB3's TD3 mean squared error
 CRITIC_LOSSES: dict[str, Callable[[th.Tensor, th.Tensor], th.Tensor]] = {"huber": F.smooth_l1_loss, "mse": F.mse_loss}
 
@@ -37,7 +33,6 @@ def td3_update(
     tau: float,
     critic_loss: str = "huber",
     generator: th.Generator | None = None,
-    autocast_dtype: th.dtype | None = None,
 ) -> tuple[float, float | None]:
     """
     One TD3 update of a policy: twin critics, clipped target policy smoothing, delayed actor and
@@ -51,24 +46,19 @@ def td3_update(
     :param tau: the soft update coefficient of the target networks
     :param critic_loss: ``"huber"`` or ``"mse"``
     :param generator: random generator of the target policy noise (default: torch's global one)
-    :param autocast_dtype: run the networks' forward passes under autocast to this dtype (``th.bfloat16``:
-        the matrix products in bfloat16, everything else in float32); None: float32 throughout
     :return: critic loss, actor loss (None if not updated)
     """
-    device_type = policy.device.type if isinstance(policy.device, th.device) else th.device(policy.device).type
-    autocast = th.autocast(device_type, dtype=autocast_dtype or th.float32, enabled=autocast_dtype is not None)
-    with th.no_grad(), autocast:
+    with th.no_grad():
         noise = th.randn(data.actions.shape, generator=generator, device=data.actions.device)
         std, clip = target_noise
         noise = th.maximum(th.minimum(noise * std, clip), -clip)
         next_actions = (policy.actor_target(data.next_observations) + noise).clamp(-1, 1)
         next_q = th.cat(policy.critic_target(data.next_observations, next_actions), dim=1)
         next_q, _ = th.min(next_q, dim=1, keepdim=True)
-        target_q = data.rewards + (1 - data.dones) * gamma * next_q.float()
-    with autocast:
-        current_q = policy.critic(data.observations, data.actions)
+        target_q = data.rewards + (1 - data.dones) * gamma * next_q
+    current_q = policy.critic(data.observations, data.actions)
     loss_fn = CRITIC_LOSSES[critic_loss]
-    loss = sum(loss_fn(q.float(), target_q) for q in current_q)
+    loss = sum(loss_fn(q, target_q) for q in current_q)
     assert isinstance(loss, th.Tensor)
     policy.critic.optimizer.zero_grad(set_to_none=True)
     loss.backward()
@@ -85,9 +75,7 @@ def td3_update(
         for param in critic_parameters:
             param.requires_grad_(False)
         try:
-            with autocast:
-                actor_q = policy.critic.q1_forward(data.observations, policy.actor(data.observations))
-            actor_loss = -actor_q.float().mean()
+            actor_loss = -policy.critic.q1_forward(data.observations, policy.actor(data.observations)).mean()
             policy.actor.optimizer.zero_grad(set_to_none=True)
             actor_loss.backward()
         finally:
@@ -116,8 +104,6 @@ class TD3Learner:
     :param tau: the soft update coefficient of the target networks
     :param critic_loss: ``"huber"`` (the release, delta 1) or ``"mse"``
     :param critic_weight_decay: L2 weight decay of the critic's optimiser (the actor has none)
-    :param update_dtype: ``"float32"`` or ``"bfloat16"`` (the forward passes under bfloat16 autocast,
-        :data:`UPDATE_DTYPES`)
     """
 
     def __init__(
@@ -132,13 +118,9 @@ class TD3Learner:
         tau: float,
         critic_loss: str = "huber",
         critic_weight_decay: float = 0.0,
-        update_dtype: str = "float32",
     ) -> None:
         if critic_loss not in CRITIC_LOSSES:
             raise ValueError(f"Unknown critic_loss={critic_loss!r}; allowed values are {list(CRITIC_LOSSES)}")
-        if update_dtype not in UPDATE_DTYPES:
-            raise ValueError(f"Unknown update_dtype={update_dtype!r}; allowed values are {list(UPDATE_DTYPES)}")
-        self.autocast_dtype = UPDATE_DTYPES[update_dtype]
         self.policy = policy
         self.half_range = np.asarray(half_range, dtype=np.float32)
         device = policy.device
@@ -179,14 +161,4 @@ class TD3Learner:
         :param generator: random generator of the target policy noise (default: torch's global one)
         :return: critic loss, actor loss (None if not updated)
         """
-        return td3_update(
-            self.policy,
-            data,
-            gamma,
-            self.target_noise,
-            update_actor,
-            self.tau,
-            self.critic_loss,
-            generator,
-            self.autocast_dtype,
-        )
+        return td3_update(self.policy, data, gamma, self.target_noise, update_actor, self.tau, self.critic_loss, generator)

@@ -90,30 +90,3 @@ def test_update_matches_sb3s_td3_update(share_features_extractor: bool, dict_obs
         assert th.equal(ours_value, reference_value), name
     # the critic learns again after the actor step
     assert all(param.requires_grad for param in ours.critic.parameters())
-
-
-def test_bfloat16_update_keeps_float32_state_and_tracks_float32() -> None:
-    """``update_dtype="bfloat16"``: parameters and Adam states stay float32 and one update lands near float32's."""
-    obs_space = gym.spaces.Box(-np.inf, np.inf, (6,), np.float32)
-    action_space = gym.spaces.Box(-1, 1, (2,), np.float32)
-    th.manual_seed(0)
-    fp32 = TD3Policy(obs_space, action_space, lambda _: 1e-3, net_arch=[32, 32])
-    bf16, initial = copy.deepcopy(fp32), copy.deepcopy(fp32)
-    data = ReplayBufferSamples(th.randn(16, 6), th.rand(16, 2) * 2 - 1, th.randn(16, 6), th.zeros(16, 1), th.randn(16, 1))
-    target_noise = (th.full((2,), 0.2), th.full((2,), 0.5))
-    th.manual_seed(1)
-    loss32, actor32 = td3_update(fp32, data, 0.99, target_noise, True, 0.005)
-    th.manual_seed(1)
-    loss16, actor16 = td3_update(bf16, data, 0.99, target_noise, True, 0.005, autocast_dtype=th.bfloat16)
-    assert actor32 is not None and actor16 is not None
-    assert loss16 == pytest.approx(loss32, rel=0.05) and actor16 == pytest.approx(actor32, rel=0.05, abs=0.01)
-    assert all(param.dtype == th.float32 for param in bf16.parameters())
-    for state in bf16.critic.optimizer.state.values():
-        assert state["exp_avg"].dtype == th.float32
-    # Adam's first step moves each weight by the learning rate, in its gradient's sign: bfloat16's signs are float32's
-    steps = [
-        (th.sign(a - start), th.sign(b - start))
-        for a, b, start in zip(fp32.critic.parameters(), bf16.critic.parameters(), initial.critic.parameters(), strict=True)
-    ]
-    agree = sum(int((a == b).sum()) for a, b in steps) / sum(a.numel() for a, _ in steps)
-    assert agree > 0.95
