@@ -9,7 +9,9 @@
 # clipped), and all of the peer's settings at once; GROUP "followup": the burst row and GROUP "peer";
 # GROUP "hold": changes of the high level's learning meant to keep a solution once found;
 # GROUP "low": changes meant to keep the low level stationary (a found solution is a pairing of both
-# levels, benchmarks/swap_levels.py); its runs keep the model of every evaluation (--checkpoint).
+# levels, benchmarks/swap_levels.py); its runs keep the model of every evaluation (--checkpoint);
+# GROUP "peer_nets": all of the peer's settings together with its [300, 300] networks (both levels), the
+# one setting the "peer" group left out for speed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT="${1:-results/peer_differences}"
@@ -49,7 +51,11 @@ case "$GROUP" in
       "_lowactor1e-4 actor_learning_rate=1e-4 high_actor_learning_rate=1e-3"
       "_lowgamma0.95 gamma=0.95 high_gamma=0.99"
     ) ;;
-  *) echo "unknown GROUP $GROUP (differences, peer, followup, hold or low)" >&2; exit 2 ;;
+  peer_nets)
+    VARIANTS=(
+      "_peer_all_300 exploration_noise=1.0 \"train_freq=(1,'episode')\" gradient_steps=-1 policy_delay=1 handle_timeout_termination=False critic_weight_decay=1e-4 n_correction_samples=10 gamma=0.95 high_gamma=0.99 actor_learning_rate=1e-4 batch_size=128 learning_starts=500 high_exploration_noise=1.0 \"policy_kwargs={'net_arch':[300,300]}\""
+    ) ;;
+  *) echo "unknown GROUP $GROUP (differences, peer, followup, hold, low or peer_nets)" >&2; exit 2 ;;
 esac
 if [ "$GROUP" = low ]; then
   COMMON="$COMMON --checkpoint"
