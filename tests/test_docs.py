@@ -145,3 +145,25 @@ def test_every_documented_command_runs(doc: str, tmp_path: Path) -> None:
         )
         ran += 1
     assert ran > 0 or not commands
+
+
+@pytest.mark.parametrize("doc", DOCS)
+def test_every_relative_link_resolves(doc: str) -> None:
+    """Each relative link of a doc names a file or folder that the repository holds (a clean clone has it)."""
+    path = ROOT / doc
+    broken = []
+    for target in re.findall(r"\]\(([^)\s]+)\)", path.read_text()):
+        target = target.split("#")[0]
+        if target and "://" not in target and not target.startswith("mailto:"):
+            if not (path.parent / target).exists():
+                broken.append(target)
+    assert not broken, f"{doc} links to paths the repository does not hold: {broken}"
+
+
+def test_committed_results_are_not_ignored() -> None:
+    """``docs/results/<experiment>/runs/*.csv`` (the per-seed CSVs) are not caught by an ignore rule."""
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.skip("not a git checkout")
+    probe = "docs/results/experiment/runs/hiro_seed0.csv"
+    ignored = subprocess.run(["git", "check-ignore", "-q", "--no-index", probe], cwd=ROOT)
+    assert ignored.returncode == 1, f"{probe} is ignored by .gitignore"
