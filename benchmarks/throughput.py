@@ -258,6 +258,41 @@ def low_update_gflops(model: HIRO, repeats: int = 200) -> tuple[float, float, fl
     return flops, 1000 * seconds, flops / seconds / 1e9
 
 
+def actor_step_comparison(model: HIRO, repeats: int = 5, steps: int = 100) -> dict[str, float]:
+    """
+    Milliseconds per low-level actor loss and backward pass: as ``td3_update`` does it (the critic's
+    weights frozen, so only the actions' gradients go through the critic) and as SB3's TD3 does it
+    (the critic's weight gradients computed too, then discarded); the best of ``repeats`` interleaved
+    blocks of ``steps`` on the same sampled batches.
+    """
+    policy = model.policy
+    batches = [model.replay_buffer.sample(model.batch_size) for _ in range(8)]
+    critic_parameters = list(policy.critic.parameters())
+
+    def actor_backward(obs: th.Tensor) -> None:
+        loss = -policy.critic.q1_forward(obs, policy.actor(obs)).mean()
+        policy.actor.optimizer.zero_grad(set_to_none=True)
+        policy.critic.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+
+    best = {"critic frozen (sb3_hiro)": float("inf"), "critic weight gradients too (SB3's TD3)": float("inf")}
+    try:
+        for _ in range(repeats):
+            for name in best:
+                for param in critic_parameters:
+                    param.requires_grad_(name.startswith("critic weight"))
+                start = time.perf_counter()
+                for i in range(steps):
+                    actor_backward(batches[i % len(batches)].observations)
+                best[name] = min(best[name], 1000 * (time.perf_counter() - start) / steps)
+    finally:
+        for param in critic_parameters:
+            param.requires_grad_(True)
+        policy.actor.optimizer.zero_grad(set_to_none=True)
+        policy.critic.optimizer.zero_grad(set_to_none=True)
+    return best
+
+
 def git_commit() -> str:
     try:
         out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
@@ -335,6 +370,8 @@ def main() -> None:
         f"a {model.batch_size} x {width} by {width} x {width} matmul alone, the update's largest, runs at "
         f"{at_batch:.1f} GFLOP/s ({100 * at_batch / peak:.0f}%)"
     )
+    actor_ms = actor_step_comparison(model)
+    print("low-level actor loss + backward: " + ", ".join(f"{name} {ms:.2f} ms" for name, ms in actor_ms.items()))
     batched, looped = correction_loop_ratio(model)
     print(
         f"correction of a batch of 100 windows: batched {1000 * batched:.1f} ms, loop over candidates "
