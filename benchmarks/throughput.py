@@ -21,6 +21,7 @@ the process to one core with one torch thread (several seeds sharing a machine):
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import functools
 import os
@@ -41,6 +42,7 @@ from stable_baselines3.common.noise import NormalActionNoise
 import sb3_hiro  # registers the envs
 import sb3_hiro.buffers
 from sb3_hiro import HIRO, candidate_log_probs, correction_candidates, off_policy_correction
+from sb3_hiro.td3_learner import critic_weights_frozen
 
 #: the release's ant goal spec, for Gymnasium's Ant-v5 with x, y kept in the observation
 ANT_V5_SPEC = {
@@ -267,29 +269,24 @@ def actor_step_comparison(model: HIRO, repeats: int = 5, steps: int = 100) -> di
     """
     policy = model.policy
     batches = [model.replay_buffer.sample(model.batch_size) for _ in range(8)]
-    critic_parameters = list(policy.critic.parameters())
-
-    def actor_backward(obs: th.Tensor) -> None:
-        loss = -policy.critic.q1_forward(obs, policy.actor(obs)).mean()
-        policy.actor.optimizer.zero_grad(set_to_none=True)
-        policy.critic.optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-
-    best = {"critic frozen (sb3_hiro)": float("inf"), "critic weight gradients too (SB3's TD3)": float("inf")}
-    try:
-        for _ in range(repeats):
-            for name in best:
-                for param in critic_parameters:
-                    param.requires_grad_(name.startswith("critic weight"))
-                start = time.perf_counter()
-                for i in range(steps):
-                    actor_backward(batches[i % len(batches)].observations)
-                best[name] = min(best[name], 1000 * (time.perf_counter() - start) / steps)
-    finally:
-        for param in critic_parameters:
-            param.requires_grad_(True)
-        policy.actor.optimizer.zero_grad(set_to_none=True)
-        policy.critic.optimizer.zero_grad(set_to_none=True)
+    modes = {
+        "critic frozen (sb3_hiro)": critic_weights_frozen,
+        "critic weight gradients too (SB3's TD3)": lambda _: contextlib.nullcontext(),
+    }
+    best = dict.fromkeys(modes, float("inf"))
+    for _ in range(repeats):
+        for name, mode in modes.items():
+            start = time.perf_counter()
+            for i in range(steps):
+                obs = batches[i % len(batches)].observations
+                with mode(policy):
+                    loss = -policy.critic.q1_forward(obs, policy.actor(obs)).mean()
+                    policy.actor.optimizer.zero_grad(set_to_none=True)
+                    policy.critic.optimizer.zero_grad(set_to_none=True)
+                    loss.backward()
+            best[name] = min(best[name], 1000 * (time.perf_counter() - start) / steps)
+    policy.actor.optimizer.zero_grad(set_to_none=True)
+    policy.critic.optimizer.zero_grad(set_to_none=True)
     return best
 
 

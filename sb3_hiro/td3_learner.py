@@ -11,7 +11,8 @@ units of its actor. The policy itself stays SB3's: ``model.policy`` and ``model.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
 import numpy as np
 import torch as th
@@ -22,6 +23,24 @@ from torch.nn import functional as F
 
 #: the critic losses: the release's Huber (delta 1) and SB3's TD3 mean squared error
 CRITIC_LOSSES: dict[str, Callable[[th.Tensor, th.Tensor], th.Tensor]] = {"huber": F.smooth_l1_loss, "mse": F.mse_loss}
+
+
+@contextmanager
+def critic_weights_frozen(policy: TD3Policy) -> Iterator[None]:
+    """
+    Within the block, the critic's own trainable weights take no gradients, so that a loss
+    back-propagates through the critic only to its inputs (the actor's actions). A features
+    extractor shared with the actor keeps its gradients: it is the actor's too.
+    """
+    actor_parameters = {id(param) for param in policy.actor.parameters()}
+    frozen = [param for param in policy.critic.parameters() if param.requires_grad and id(param) not in actor_parameters]
+    for param in frozen:
+        param.requires_grad_(False)
+    try:
+        yield
+    finally:
+        for param in frozen:
+            param.requires_grad_(True)
 
 
 def td3_update(
@@ -65,22 +84,12 @@ def td3_update(
     policy.critic.optimizer.step()
     actor_loss_value = None
     if update_actor:
-        # the actor's loss back-propagates through the critic to the actions only: the critic's own
-        # weight gradients (which SB3's TD3 computes here and then discards) are not computed
-        # (a features extractor shared with the actor keeps its gradients: it is the actor's too)
-        actor_parameters = {id(param) for param in policy.actor.parameters()}
-        critic_parameters = [
-            param for param in policy.critic.parameters() if param.requires_grad and id(param) not in actor_parameters
-        ]
-        for param in critic_parameters:
-            param.requires_grad_(False)
-        try:
+        # the critic's weight gradients of the actor's loss, which SB3's TD3 computes here and then
+        # discards (the critic's optimiser zeroes them), are not computed
+        with critic_weights_frozen(policy):
             actor_loss = -policy.critic.q1_forward(data.observations, policy.actor(data.observations)).mean()
             policy.actor.optimizer.zero_grad(set_to_none=True)
             actor_loss.backward()
-        finally:
-            for param in critic_parameters:
-                param.requires_grad_(True)
         policy.actor.optimizer.step()
         polyak_update(policy.critic.parameters(), policy.critic_target.parameters(), tau)
         polyak_update(policy.actor.parameters(), policy.actor_target.parameters(), tau)
