@@ -11,18 +11,35 @@ units of its actor. The policy itself stays SB3's: ``model.policy`` and ``model.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 
 import numpy as np
 import torch as th
 from stable_baselines3.common.type_aliases import ReplayBufferSamples, Schedule
-from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.td3.policies import TD3Policy
 from torch.nn import functional as F
 
 #: the critic losses: the release's Huber (delta 1) and SB3's TD3 mean squared error
 CRITIC_LOSSES: dict[str, Callable[[th.Tensor, th.Tensor], th.Tensor]] = {"huber": F.smooth_l1_loss, "mse": F.mse_loss}
+
+
+def polyak_update(params: Iterable[th.Tensor], target_params: Iterable[th.Tensor], tau: float) -> None:
+    """
+    SB3's ``polyak_update`` (``target = (1 - tau) * target + tau * param``, in place) with each of its
+    two steps done by one multi-tensor kernel over all the tensors: the same arithmetic, bit for
+    bit, without a pair of small kernels per tensor.
+
+    :param params: the parameters to move the targets towards
+    :param target_params: the target parameters, updated in place
+    :param tau: the soft update coefficient
+    """
+    params, target_params = list(params), list(target_params)
+    if len(params) != len(target_params):
+        raise ValueError(f"polyak_update got {len(params)} parameters but {len(target_params)} target parameters")
+    with th.no_grad():
+        th._foreach_mul_(target_params, 1 - tau)
+        th._foreach_add_(target_params, params, alpha=tau)
 
 
 @contextmanager

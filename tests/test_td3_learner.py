@@ -90,3 +90,19 @@ def test_update_matches_sb3s_td3_update(share_features_extractor: bool, dict_obs
         assert th.equal(ours_value, reference_value), name
     # the critic learns again after the actor step
     assert all(param.requires_grad for param in ours.critic.parameters())
+
+
+def test_polyak_update_is_sb3s_bit_for_bit() -> None:
+    from sb3_hiro.td3_learner import polyak_update as foreach_polyak
+
+    generator = th.Generator().manual_seed(0)
+    shapes = [(30, 7), (30,), (1, 30), (1,)]
+    params = [th.nn.Parameter(th.randn(shape, generator=generator)) for shape in shapes]
+    ours = [th.nn.Parameter(th.randn(shape, generator=generator)) for shape in shapes]
+    sb3s = [copy.deepcopy(target) for target in ours]
+    for tau in (0.005, 0.5, 1.0):
+        foreach_polyak(params, ours, tau)
+        polyak_update(params, sb3s, tau)
+        assert all(th.equal(a, b) for a, b in zip(ours, sb3s, strict=True))
+    with pytest.raises(ValueError, match="2 parameters but 4 target"):
+        foreach_polyak(params[:2], ours, 0.005)
