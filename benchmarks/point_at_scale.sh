@@ -10,7 +10,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ENV_ID="${1:-PointMaze-v0}"
-OUT="${2:-results/$(echo "$ENV_ID" | tr '[:upper:]' '[:lower:]' | tr -d '-')_1m}"
+OUT="${2:-results/$(echo "${ENV_ID%-v*}" | tr '[:upper:]' '[:lower:]')_1m}"
 ALGOS="${ALGOS:-hiro td3}"
 SEEDS="${SEEDS:-0 1 2}"
 COMMON="--env $ENV_ID --steps ${STEPS:-1000000} --eval-freq ${EVAL_FREQ:-25000} --eval-episodes ${EVAL_EPISODES:-10}"

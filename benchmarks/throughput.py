@@ -16,6 +16,9 @@ the low-level TD3 update's FLOPs and rate against this core's fp32 matmul rate. 
 the process to one core with one torch thread (several seeds sharing a machine)::
 
     python benchmarks/throughput.py --env AntMaze-v0 --steps 3000 --repeats 3 --one-core --out results/throughput_one_core
+
+``--sequential-too`` also times HIRO on the release's sequential schedule (``overlap_high_level=False``) in
+each repeat: on one core the background thread has no core of its own.
 """
 
 from __future__ import annotations
@@ -307,6 +310,11 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     parser.add_argument("--out", default="results/throughput", help="output folder")
     parser.add_argument(
+        "--sequential-too",
+        action="store_true",
+        help="in each repeat also time HIRO with overlap_high_level=False (the release's sequential schedule)",
+    )
+    parser.add_argument(
         "--one-core",
         action="store_true",
         help="pin the whole process to one core (as taskset -c 0) with 1 torch thread: several seeds sharing a machine",
@@ -336,11 +344,23 @@ def main() -> None:
         td3 = steps_per_second(make_td3(args.env, args.warmup, repeat), args.warmup, args.steps)
         model = make_hiro(args.env, args.warmup, repeat, correction_dtype=args.correction_dtype)
         hiro = steps_per_second(model, args.warmup, args.steps)
-        rows.append({"repeat": repeat, "td3_steps_per_s": round(td3, 1), "hiro_steps_per_s": round(hiro, 1)})
-        print(f"repeat {repeat}: TD3 {td3:.1f} steps/s, HIRO {hiro:.1f} steps/s, ratio HIRO/TD3 {hiro / td3:.2f}", flush=True)
+        row = {"repeat": repeat, "td3_steps_per_s": round(td3, 1), "hiro_steps_per_s": round(hiro, 1)}
+        line = f"repeat {repeat}: TD3 {td3:.1f} steps/s, HIRO {hiro:.1f} steps/s, ratio HIRO/TD3 {hiro / td3:.2f}"
+        if args.sequential_too:
+            sequential_model = make_hiro(
+                args.env, args.warmup, repeat, correction_dtype=args.correction_dtype, overlap_high_level=False
+            )
+            sequential = steps_per_second(sequential_model, args.warmup, args.steps)
+            row["hiro_sequential_steps_per_s"] = round(sequential, 1)
+            line += f"; HIRO sequential {sequential:.1f} steps/s, ratio {sequential / td3:.2f}"
+        rows.append(row)
+        print(line, flush=True)
     td3s, hiros = np.array([r["td3_steps_per_s"] for r in rows]), np.array([r["hiro_steps_per_s"] for r in rows])
     ratios = hiros / td3s
     print(f"mean: TD3 {td3s.mean():.1f}, HIRO {hiros.mean():.1f}, ratio {ratios.mean():.2f} (min {ratios.min():.2f})")
+    if args.sequential_too:
+        sequentials = np.array([r["hiro_sequential_steps_per_s"] for r in rows]) / td3s
+        print(f"HIRO sequential / TD3: {sequentials.mean():.2f} (min {sequentials.min():.2f})")
     with open(os.path.join(args.out, "throughput.csv"), "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()

@@ -94,7 +94,7 @@ def tiny(command: str) -> str:
     elif "benchmarks/probe_low_level.py" in command:
         command = _set(command, "--trials", "2")
         command = _set(command, "--clone", "20", add=False)
-    elif "benchmarks/peer_differences.sh" in command:
+    elif "benchmarks/peer_differences.sh" in command or "benchmarks/point_at_scale.sh" in command:
         sizes = "STEPS=300 SEEDS=0 EVAL_FREQ=300 EVAL_EPISODES=1 BEST_EPISODES=1 PROBE_TRIALS=1"
         command = f"{sizes} {command}"
     elif "benchmarks/dict_envs.sh" in command:
