@@ -11,7 +11,8 @@
 # GROUP "low": changes meant to keep the low level stationary (a found solution is a pairing of both
 # levels, benchmarks/swap_levels.py); its runs keep the model of every evaluation (--checkpoint);
 # GROUP "peer_nets": all of the peer's settings together with its [300, 300] networks (both levels), the
-# one setting the "peer" group left out for speed.
+# one setting the "peer" group left out for speed; GROUP "peer_nets_split": the [300, 300] networks with the
+# peer's exploration alone (both levels' noise 1.0), and with all of its other settings but that exploration.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT="${1:-results/peer_differences}"
@@ -55,7 +56,12 @@ case "$GROUP" in
     VARIANTS=(
       "_peer_all_300 exploration_noise=1.0 \"train_freq=(1,'episode')\" gradient_steps=-1 policy_delay=1 handle_timeout_termination=False critic_weight_decay=1e-4 n_correction_samples=10 gamma=0.95 high_gamma=0.99 actor_learning_rate=1e-4 batch_size=128 learning_starts=500 high_exploration_noise=1.0 \"policy_kwargs={'net_arch':[300,300]}\""
     ) ;;
-  *) echo "unknown GROUP $GROUP (differences, peer, followup, hold, low or peer_nets)" >&2; exit 2 ;;
+  peer_nets_split)
+    VARIANTS=(
+      "_300_explore exploration_noise=1.0 high_exploration_noise=1.0 \"policy_kwargs={'net_arch':[300,300]}\""
+      "_300_no_explore \"train_freq=(1,'episode')\" gradient_steps=-1 policy_delay=1 handle_timeout_termination=False critic_weight_decay=1e-4 n_correction_samples=10 gamma=0.95 high_gamma=0.99 actor_learning_rate=1e-4 batch_size=128 learning_starts=500 \"policy_kwargs={'net_arch':[300,300]}\""
+    ) ;;
+  *) echo "unknown GROUP $GROUP (differences, peer, followup, hold, low, peer_nets or peer_nets_split)" >&2; exit 2 ;;
 esac
 if [ "$GROUP" = low ]; then
   COMMON="$COMMON --checkpoint"
