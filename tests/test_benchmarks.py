@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import importlib.util
+import os
+import subprocess
 import sys
 from pathlib import Path
 from types import ModuleType
@@ -289,3 +291,23 @@ def test_swap_levels_pairs_each_success_with_the_next_evaluation(swap: ModuleTyp
     assert swap.next_evaluation_pairs(str(tmp_path), 0.5) == [
         ("hiro_x_seed3 30 -> 40", 3, f"{model}_step30.zip", f"{model}_step40.zip")
     ]
+
+
+@pytest.mark.parametrize(
+    ("script", "args", "env", "message"),
+    [
+        ("peer_differences.sh", ["results/x", "nope"], {}, "unknown GROUP nope"),
+        ("point_at_scale.sh", ["PointMaze-v0", "results/x"], {"ALGOS": "hiro ppo"}, "unknown algo ppo in ALGOS"),
+    ],
+)
+def test_run_scripts_refuse_an_unknown_choice(script: str, args: list[str], env: dict[str, str], message: str) -> None:
+    """A mistyped group or algorithm stops the script before any run starts, naming the value and the choices."""
+    result = subprocess.run(
+        ["bash", str(ROOT / "benchmarks" / script), *args],
+        env={**os.environ, **env},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert result.returncode == 2
+    assert message in result.stderr
