@@ -15,6 +15,7 @@
 # peer's exploration alone (both levels' noise 1.0), and with all of its other settings but that exploration.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+source benchmarks/peer_settings.sh
 OUT="${1:-results/peer_differences}"
 GROUP="${2:-differences}"
 STEPS="${STEPS:-150000}"
@@ -39,7 +40,7 @@ case "$GROUP" in
     fi
     VARIANTS+=(
       "_noise1 exploration_noise=1.0"
-      "_peer_all exploration_noise=1.0 \"train_freq=(1,'episode')\" gradient_steps=-1 policy_delay=1 handle_timeout_termination=False critic_weight_decay=1e-4 n_correction_samples=10 gamma=0.95 high_gamma=0.99 actor_learning_rate=1e-4 batch_size=128 learning_starts=500 high_exploration_noise=1.0"
+      "_peer_all $PEER_EXPLORATION $PEER_OTHERS"
     ) ;;
   hold)  # changes meant to keep a found solution: the high level's critic ranks goals by a few units in -100s
     VARIANTS=(
@@ -54,12 +55,12 @@ case "$GROUP" in
     ) ;;
   peer_nets)
     VARIANTS=(
-      "_peer_all_300 exploration_noise=1.0 \"train_freq=(1,'episode')\" gradient_steps=-1 policy_delay=1 handle_timeout_termination=False critic_weight_decay=1e-4 n_correction_samples=10 gamma=0.95 high_gamma=0.99 actor_learning_rate=1e-4 batch_size=128 learning_starts=500 high_exploration_noise=1.0 \"policy_kwargs={'net_arch':[300,300]}\""
+      "_peer_all_300 $PEER_EXPLORATION $PEER_OTHERS $PEER_NETS"
     ) ;;
   peer_nets_split)
     VARIANTS=(
-      "_300_explore exploration_noise=1.0 high_exploration_noise=1.0 \"policy_kwargs={'net_arch':[300,300]}\""
-      "_300_no_explore \"train_freq=(1,'episode')\" gradient_steps=-1 policy_delay=1 handle_timeout_termination=False critic_weight_decay=1e-4 n_correction_samples=10 gamma=0.95 high_gamma=0.99 actor_learning_rate=1e-4 batch_size=128 learning_starts=500 \"policy_kwargs={'net_arch':[300,300]}\""
+      "_300_explore $PEER_EXPLORATION $PEER_NETS"
+      "_300_no_explore $PEER_OTHERS $PEER_NETS"
     ) ;;
   *) echo "unknown GROUP $GROUP (differences, peer, followup, hold, low, peer_nets or peer_nets_split)" >&2; exit 2 ;;
 esac

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The Point tasks at scale: HIRO with the best PointMaze settings at 150k steps (all of the peer's
-# settings with its [300, 300] networks, the "peer_nets" group of benchmarks/peer_differences.sh)
+# settings with its [300, 300] networks, benchmarks/peer_settings.sh; the "peer_nets" group of
+# benchmarks/peer_differences.sh)
 # beside flat TD3, 1M steps per seed, an evaluation every 25k steps x 10 episodes. Each run keeps a
 # checkpoint at every evaluation and the same command goes on from it (--checkpoint --resume), so a
 # run can span several sittings.
@@ -16,15 +17,12 @@ SEEDS="${SEEDS:-0 1 2}"
 COMMON="--env $ENV_ID --steps ${STEPS:-1000000} --eval-freq ${EVAL_FREQ:-25000} --eval-episodes ${EVAL_EPISODES:-10}"
 COMMON="$COMMON --best-episodes ${BEST_EPISODES:-50} --probe-trials ${PROBE_TRIALS:-50} --workers 1 --out $OUT"
 COMMON="$COMMON --checkpoint --resume"
-PEER_NETS="exploration_noise=1.0 \"train_freq=(1,'episode')\" gradient_steps=-1 policy_delay=1"
-PEER_NETS="$PEER_NETS handle_timeout_termination=False critic_weight_decay=1e-4 n_correction_samples=10"
-PEER_NETS="$PEER_NETS gamma=0.95 high_gamma=0.99 actor_learning_rate=1e-4 batch_size=128 learning_starts=500"
-PEER_NETS="$PEER_NETS high_exploration_noise=1.0 \"policy_kwargs={'net_arch':[300,300]}\""
+source benchmarks/peer_settings.sh
 jobs=()
 for seed in $SEEDS; do
   for algo in $ALGOS; do
     case "$algo" in
-      hiro) jobs+=("python benchmarks/learning.py $COMMON --algos hiro --seeds $seed --tag _peer_all_300 --set $PEER_NETS") ;;
+      hiro) jobs+=("python benchmarks/learning.py $COMMON --algos hiro --seeds $seed --tag _peer_all_300 --set $PEER_EXPLORATION $PEER_OTHERS $PEER_NETS") ;;
       td3) jobs+=("python benchmarks/learning.py $COMMON --algos td3 --seeds $seed") ;;
       *) echo "unknown algo $algo in ALGOS (hiro or td3)" >&2; exit 2 ;;
     esac
