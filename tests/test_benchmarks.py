@@ -311,3 +311,34 @@ def test_run_scripts_refuse_an_unknown_choice(script: str, args: list[str], env:
     )
     assert result.returncode == 2
     assert message in result.stderr
+
+
+def test_update_ways_batched_twin_critics_and_matmul_count() -> None:
+    """``benchmarks/update_ways.py``: the batched twin critics are SB3's bit for bit; the recorder counts 2 m k n."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    spec = importlib.util.spec_from_file_location("update_ways", ROOT / "benchmarks" / "update_ways.py")
+    assert spec is not None and spec.loader is not None
+    ways = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ways)
+    from stable_baselines3.common.type_aliases import ReplayBufferSamples
+    from stable_baselines3.td3.policies import TD3Policy
+    from torch.nn import functional as F
+
+    th.manual_seed(0)
+    obs_space = gym.spaces.Box(-np.inf, np.inf, (7,), np.float32)
+    policy = TD3Policy(obs_space, gym.spaces.Box(-1, 1, (3,), np.float32), lambda _: 1e-3, net_arch=[64, 64])
+    batches = [
+        ReplayBufferSamples(th.randn(100, 7), th.rand(100, 3) * 2 - 1, th.randn(100, 7), th.zeros(100, 1), th.randn(100, 1))
+        for _ in range(2)
+    ]
+    before = {key: value.clone() for key, value in policy.state_dict().items()}
+    forward = ways.batched_twin_forward(policy.critic)
+    assert all(th.equal(value, before[key]) for key, value in policy.state_dict().items())  # only the storage moved
+    assert ways.same_as_sb3s(policy.critic, forward, batches, F.smooth_l1_loss)
+
+    recorder = ways.MatmulRecorder()
+    with recorder:
+        policy.critic(batches[0].observations, batches[0].actions)
+    flops = sum(ways.matmul_flops(func, shapes) for func, shapes in recorder.calls)
+    assert flops == 2 * 2 * 100 * (10 * 64 + 64 * 64 + 64 * 1)
+    assert ways.replay_matmuls(recorder.calls, repeats=1) > 0

@@ -88,6 +88,9 @@ def tiny(command: str) -> str:
     elif "benchmarks/throughput.py" in command:
         for flag, value in (("--steps", "200"), ("--warmup", "100"), ("--repeats", "1")):
             command = _set(command, flag, value)
+    elif "benchmarks/update_ways.py" in command:
+        for flag, value in (("--updates", "5"), ("--repeats", "1"), ("--warmup", "200")):
+            command = _set(command, flag, value)
     elif "benchmarks/env_throughput.py" in command:
         for flag, value in (("--steps", "200"), ("--point-steps", "200"), ("--rounds", "1")):
             command = _set(command, flag, value)

@@ -1,0 +1,283 @@
+"""
+The low-level TD3 update against the time of its matmuls alone, and the ways to a faster update
+that keep its arithmetic: both critics as one batched network (``sb3_hiro``'s update) and
+``torch.compile``.
+
+The update's share of the core's fp32 matmul rate (the throughput section's target is 70 %) is
+bounded by the share its matmuls reach on their own: this script records every matmul of one
+update cycle (``policy_delay`` updates, the actor in the last), replays each alone with the same
+shapes and strides, and prints the rate of the matmuls alone beside the rate of the whole update.
+Then it times, interleaved on the same sampled batches:
+
+- ``sb3_hiro``'s update (``td3_learner.td3_update``), SB3's twin critics run one after the other;
+- the same update with the twin critics' hidden layers as one ``baddbmm`` per layer for both
+  critics (:func:`batched_twin_forward`), on their weights laid side by side in memory so that the
+  stacked weights are a view, not a copy, and the parameters stay SB3's (the same state dict and
+  optimiser state). Its values and gradients are checked equal to SB3's bit for bit on the batches;
+- ``sb3_hiro``'s update with its two losses compiled by ``torch.compile`` (the critic's, with the
+  target computation, and the actor's), the optimisers and target updates unchanged.
+
+Usage::
+
+    python benchmarks/update_ways.py --env AntMaze-v0 --updates 300 --repeats 3 --out results/update_ways
+
+It writes ``update_ways.csv`` there (one row per way and repeat, milliseconds per update) and
+prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import sys
+import time
+from collections.abc import Callable
+from typing import Any
+
+import torch as th
+from stable_baselines3.common.type_aliases import ReplayBufferSamples
+from torch import nn
+from torch.nn import functional as F
+from torch.utils._python_dispatch import TorchDispatchMode
+
+import sb3_hiro  # noqa: F401  (registers the envs)
+from sb3_hiro import HIRO
+from sb3_hiro.td3_learner import CRITIC_LOSSES, critic_weights_frozen, polyak_update
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from throughput import git_commit, matmul_peak_gflops
+
+MATMULS = {th.ops.aten.mm.default, th.ops.aten.addmm.default, th.ops.aten.bmm.default, th.ops.aten.baddbmm.default}
+
+
+class MatmulRecorder(TorchDispatchMode):
+    """Records the op, shapes and strides of every matmul run inside it."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.calls: list[tuple[Any, list[tuple[tuple[int, ...], tuple[int, ...]]]]] = []
+
+    def __torch_dispatch__(self, func: Any, types: Any, args: tuple = (), kwargs: dict | None = None) -> Any:
+        if func in MATMULS:
+            self.calls.append((func, [(tuple(a.shape), tuple(a.stride())) for a in args if isinstance(a, th.Tensor)]))
+        return func(*args, **(kwargs or {}))
+
+
+def matmul_flops(func: Any, shapes: list[tuple[tuple[int, ...], tuple[int, ...]]]) -> int:
+    """2 m k n (times the batch for bmm) of one recorded matmul."""
+    a, b = shapes[-2][0], shapes[-1][0]
+    batch = a[0] if len(a) == 3 else 1
+    return 2 * batch * a[-2] * a[-1] * b[-1]
+
+
+def replay_matmuls(calls: list, repeats: int) -> float:
+    """Seconds of the recorded matmuls run alone, each ``repeats`` times on fresh tensors of its shapes and strides."""
+    total = 0.0
+    for func, shapes in calls:
+        tensors = [
+            th.randn(1 + sum((n - 1) * st for n, st in zip(shape, stride, strict=True))).as_strided(shape, stride)
+            for shape, stride in shapes
+        ]
+        func(*tensors)
+        start = time.perf_counter()
+        for _ in range(repeats):
+            func(*tensors)
+        total += (time.perf_counter() - start) / repeats
+    return total
+
+
+class _Stacked(th.autograd.Function):
+    """Tensors that lie side by side in memory as one stacked view, without a copy; each one's gradient is its slice."""
+
+    @staticmethod
+    def forward(ctx: Any, *tensors: th.Tensor) -> th.Tensor:  # type: ignore[override]
+        first = tensors[0]
+        return first.as_strided((len(tensors), *first.shape), (first.numel(), *first.stride()), first.storage_offset())
+
+    @staticmethod
+    def backward(ctx: Any, grad: th.Tensor) -> tuple[th.Tensor, ...]:  # type: ignore[override]
+        return grad.unbind(0)
+
+
+def batched_twin_forward(critic: Any) -> Callable[[th.Tensor, th.Tensor], tuple[th.Tensor, ...]]:
+    """
+    A ``forward`` for an SB3 ``ContinuousCritic`` of MLPs (``Linear`` and ``ReLU`` layers): each
+    layer's weights and biases of its networks are moved side by side into one buffer (the same
+    parameters, only their storage moves), and the hidden layers run as one ``baddbmm`` for all
+    networks on a view of it; the output layers stay one ``linear`` each.
+    """
+    nets = list(critic.q_networks)
+    linears = [[m for m in net if isinstance(m, nn.Linear)] for net in nets]
+    with th.no_grad():
+        for i in range(len(linears[0])):
+            for name in ("weight", "bias"):
+                params = [getattr(layers[i], name) for layers in linears]
+                buffer = th.stack([param.detach() for param in params])
+                for k, param in enumerate(params):
+                    param.data = buffer[k]
+
+    def forward(obs: th.Tensor, actions: th.Tensor) -> tuple[th.Tensor, ...]:
+        with th.set_grad_enabled(not critic.share_features_extractor):  # as ContinuousCritic.forward
+            features = critic.extract_features(obs, critic.features_extractor)
+        x = th.cat([features, actions], dim=1)
+        hidden = x.expand(len(nets), *x.shape)
+        for i in range(len(linears[0]) - 1):
+            weight = _Stacked.apply(*[layers[i].weight for layers in linears])
+            bias = _Stacked.apply(*[layers[i].bias for layers in linears])
+            hidden = th.relu(th.baddbmm(bias.unsqueeze(1), hidden, weight.transpose(1, 2)))
+        return tuple(F.linear(hidden[k], layers[-1].weight, layers[-1].bias) for k, layers in enumerate(linears))
+
+    return forward
+
+
+def same_as_sb3s(critic: Any, forward: Callable, batches: list[ReplayBufferSamples], loss: Callable) -> bool:
+    """Whether ``forward`` gives the critic's own values and weight gradients, bit for bit, on the batches."""
+    for data in batches:
+        grads = []
+        for fn in (critic.forward, forward):
+            critic.zero_grad(set_to_none=True)
+            values = fn(data.observations, data.actions)
+            sum(loss(q, data.rewards) for q in values).backward()
+            grads.append((values, [param.grad.clone() for param in critic.parameters()]))
+        critic.zero_grad(set_to_none=True)
+        (values_a, grads_a), (values_b, grads_b) = grads
+        if not all(th.equal(a, b) for a, b in zip([*values_a, *grads_a], [*values_b, *grads_b], strict=True)):
+            return False
+    return True
+
+
+def td3_update_compiled(
+    policy: Any, gamma: float, target_noise: tuple[th.Tensor, th.Tensor], tau: float, critic_loss: str
+) -> Callable[[ReplayBufferSamples, bool, th.Generator | None], float]:
+    """``td3_update`` with its two losses compiled by ``torch.compile`` (the rest as in ``td3_update``)."""
+    std, clip = target_noise
+    loss_fn = CRITIC_LOSSES[critic_loss]
+
+    def critic_loss_of(
+        obs: th.Tensor, actions: th.Tensor, next_obs: th.Tensor, rewards: th.Tensor, dones: th.Tensor, noise: th.Tensor
+    ) -> th.Tensor:
+        with th.no_grad():
+            noise = th.maximum(th.minimum(noise * std, clip), -clip)
+            next_actions = (policy.actor_target(next_obs) + noise).clamp(-1, 1)
+            next_q, _ = th.min(th.cat(policy.critic_target(next_obs, next_actions), dim=1), dim=1, keepdim=True)
+            target_q = rewards + (1 - dones) * gamma * next_q
+        current_q = policy.critic(obs, actions)
+        return loss_fn(current_q[0], target_q) + loss_fn(current_q[1], target_q)
+
+    def actor_loss_of(obs: th.Tensor) -> th.Tensor:
+        return -policy.critic.q1_forward(obs, policy.actor(obs)).mean()
+
+    critic_loss_compiled = th.compile(critic_loss_of, dynamic=False)
+    actor_loss_compiled = th.compile(actor_loss_of, dynamic=False)
+
+    def update(data: ReplayBufferSamples, update_actor: bool, generator: th.Generator | None = None) -> float:
+        noise = th.randn(data.actions.shape, generator=generator, device=data.actions.device)
+        loss = critic_loss_compiled(data.observations, data.actions, data.next_observations, data.rewards, data.dones, noise)
+        policy.critic.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        policy.critic.optimizer.step()
+        if update_actor:
+            with critic_weights_frozen(policy):
+                actor_loss = actor_loss_compiled(data.observations)
+                policy.actor.optimizer.zero_grad(set_to_none=True)
+                actor_loss.backward()
+            policy.actor.optimizer.step()
+            polyak_update(policy.critic.parameters(), policy.critic_target.parameters(), tau)
+            polyak_update(policy.actor.parameters(), policy.actor_target.parameters(), tau)
+            actor_loss.item()
+        return loss.item()
+
+    return update
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--env", default="AntMaze-v0", help="env ID")
+    parser.add_argument("--warmup", type=int, default=1000, help="random env steps collected before the timings")
+    parser.add_argument("--updates", type=int, default=300, help="updates (or critic steps) per timed block")
+    parser.add_argument("--repeats", type=int, default=3, help="interleaved timed blocks of each way")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    parser.add_argument("--out", default="results/update_ways", help="output folder")
+    args = parser.parse_args()
+    th.set_num_threads(args.threads)
+    th.manual_seed(0)
+
+    model = HIRO("MlpPolicy", args.env, learning_starts=args.warmup, seed=0, device="cpu")
+    model.learn(args.warmup)  # random steps only: no update runs before learning_starts
+    policy, learner = model.policy, model.low_learner
+    batches = [model.replay_buffer.sample(model.batch_size) for _ in range(8)]
+    delay = model.policy_delay
+
+    def eager(i: int) -> None:
+        learner.update(batches[i % len(batches)], model.gamma, update_actor=(i + 1) % delay == 0)
+
+    recorder = MatmulRecorder()
+    with recorder:
+        for i in range(delay):
+            eager(i)
+    flops = sum(matmul_flops(func, shapes) for func, shapes in recorder.calls) / delay
+    print(f"{len(recorder.calls)} matmuls per {delay} updates; {flops / 1e6:.0f} MFLOP per update")
+
+    compiled_update = td3_update_compiled(policy, model.gamma, learner.target_noise, learner.tau, learner.critic_loss)
+    start = time.perf_counter()
+    for i in range(2 * delay):
+        compiled_update(batches[i % len(batches)], (i + 1) % delay == 0)
+    print(f"torch.compile: {time.perf_counter() - start:.1f} s to compile")
+
+    def compiled(i: int) -> None:
+        compiled_update(batches[i % len(batches)], (i + 1) % delay == 0)
+
+    critics = (policy.critic, policy.critic_target)
+    batched_forwards = [batched_twin_forward(critic) for critic in critics]
+    same = same_as_sb3s(policy.critic, batched_forwards[0], batches, CRITIC_LOSSES[learner.critic_loss])
+    print(f"the batched twin critics' values and gradients are SB3's, bit for bit: {same}")
+
+    def batched(i: int) -> None:
+        for critic, forward in zip(critics, batched_forwards, strict=True):
+            critic.forward = forward  # the instance's own forward, for this update only
+        try:
+            eager(i)
+        finally:
+            for critic in critics:
+                del critic.forward
+
+    ways: dict[str, Callable[[int], None]] = {
+        "update (sb3_hiro)": eager,
+        "update, twin critics batched": batched,
+        "update, torch.compile": compiled,
+    }
+
+    rows = []
+    for repeat in range(args.repeats):
+        peak = matmul_peak_gflops()
+        alone = replay_matmuls(recorder.calls, repeats=max(1, args.updates // 10)) / delay
+        rows.append({"repeat": repeat, "way": "the update's matmuls alone", "ms": 1000 * alone, "peak_gflops": peak})
+        for name, way in ways.items():
+            for i in range(5):
+                way(i)
+            start = time.perf_counter()
+            for i in range(args.updates):
+                way(i)
+            rows.append(
+                {"repeat": repeat, "way": name, "ms": 1000 * (time.perf_counter() - start) / args.updates, "peak_gflops": peak}
+            )
+
+    os.makedirs(args.out, exist_ok=True)
+    with open(os.path.join(args.out, "update_ways.csv"), "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=["commit", "env", "repeat", "way", "ms", "peak_gflops"])
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({"commit": git_commit(), "env": args.env, **row})
+
+    print(f"\n{'way':52s} {'ms (mean of repeats)':>22s} {'GFLOP/s':>9s} {'of 1024^2 rate':>15s}")
+    peak = sum(row["peak_gflops"] for row in rows if row["way"] == "the update's matmuls alone") / args.repeats
+    for name in ["the update's matmuls alone", *ways]:
+        ms = sum(row["ms"] for row in rows if row["way"] == name) / args.repeats
+        rate = flops / (ms / 1000) / 1e9
+        print(f"{name:52s} {ms:22.2f} {rate:9.1f} {100 * rate / peak:14.0f}%")
+    print(f"1024^2 matmul rate: {peak:.1f} GFLOP/s")
+
+
+if __name__ == "__main__":
+    main()
