@@ -10,6 +10,8 @@ shapes and strides, and prints the rate of the matmuls alone beside the rate of 
 Then it times, interleaved on the same sampled batches:
 
 - ``sb3_hiro``'s update (``td3_learner.td3_update``), SB3's twin critics run one after the other;
+- the same update with ``torch.optim``'s ``Adam.step`` and ``zero_grad`` in place of
+  ``td3_learner.adam_step`` and ``clear_grads`` (the same kernel, through ``torch.optim``'s Python);
 - the same update with the twin critics' hidden layers as one ``baddbmm`` per layer for both
   critics (:func:`batched_twin_forward`), on their weights laid side by side in memory so that the
   stacked weights are a view, not a copy, and the parameters stay SB3's (the same state dict and
@@ -42,7 +44,7 @@ from torch.nn import functional as F
 from torch.utils._python_dispatch import TorchDispatchMode
 
 import sb3_hiro  # noqa: F401  (registers the envs)
-from sb3_hiro import HIRO
+from sb3_hiro import HIRO, td3_learner
 from sb3_hiro.td3_learner import CRITIC_LOSSES, critic_weights_frozen, polyak_update
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -242,8 +244,18 @@ def main() -> None:
             for critic in critics:
                 del critic.forward
 
+    def torch_optim(i: int) -> None:
+        direct = td3_learner.adam_step, td3_learner.clear_grads
+        td3_learner.adam_step = lambda optimizer: optimizer.step()
+        td3_learner.clear_grads = lambda optimizer: optimizer.zero_grad(set_to_none=True)
+        try:
+            eager(i)
+        finally:
+            td3_learner.adam_step, td3_learner.clear_grads = direct
+
     ways: dict[str, Callable[[int], None]] = {
         "update (sb3_hiro)": eager,
+        "update, torch.optim's Adam step and zero_grad": torch_optim,
         "update, twin critics batched": batched,
         "update, torch.compile": compiled,
     }

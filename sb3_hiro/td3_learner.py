@@ -42,6 +42,76 @@ def polyak_update(params: Iterable[th.Tensor], target_params: Iterable[th.Tensor
         th._foreach_add_(target_params, params, alpha=tau)
 
 
+def _fused_adam_direct(optimizer: th.optim.Optimizer) -> bool:
+    """Whether :func:`adam_step` may call the optimiser's fused kernel itself: a plain fused Adam, one group, no hooks."""
+    if type(optimizer) is not th.optim.Adam or len(optimizer.param_groups) != 1 or not hasattr(th, "_fused_adam_"):
+        return False
+    group = optimizer.param_groups[0]
+    plain = dict.fromkeys(("amsgrad", "maximize", "capturable", "differentiable", "decoupled_weight_decay"), False)
+    if not group.get("fused") or any(group.get(key, value) != value for key, value in plain.items()):
+        return False
+    if not all(isinstance(group[key], float | int) for key in ("lr", "eps", "weight_decay")):
+        return False
+    if not all(isinstance(beta, float | int) for beta in group["betas"]):
+        return False
+    from torch.optim.optimizer import _global_optimizer_post_hooks, _global_optimizer_pre_hooks
+
+    hooks = (optimizer._optimizer_step_pre_hooks, optimizer._optimizer_step_post_hooks)
+    return not any(hooks) and not _global_optimizer_pre_hooks and not _global_optimizer_post_hooks
+
+
+def adam_step(optimizer: th.optim.Optimizer) -> None:
+    """
+    ``optimizer.step()``, for a fused Adam with one call of its kernel: ``torch.optim``'s step
+    gathers the same lists of tensors and calls the same kernel (``torch._fused_adam_``) with the
+    same arguments, bit for bit (tested), through about 0.2 ms of Python per step. Any other
+    optimiser, a fused Adam with hooks, several groups or AMSGrad, and the first step of a
+    parameter (which creates its state) go through ``optimizer.step()`` itself.
+
+    :param optimizer: the optimiser of a level's actor or critic
+    """
+    if not _fused_adam_direct(optimizer):
+        optimizer.step()
+        return
+    group = optimizer.param_groups[0]
+    params = [param for param in group["params"] if param.grad is not None]
+    states = [optimizer.state.get(param) for param in params]
+    if not params or not all(states) or any(param.grad.is_sparse for param in params):
+        optimizer.step()
+        return
+    first = params[0]
+    if any(param.device != first.device or param.dtype != first.dtype for param in params):
+        optimizer.step()
+        return
+    steps = [state["step"] for state in states]  # type: ignore[index]
+    th._foreach_add_(steps, 1)
+    beta1, beta2 = group["betas"]
+    th._fused_adam_(
+        params,
+        [param.grad for param in params],
+        [state["exp_avg"] for state in states],  # type: ignore[index]
+        [state["exp_avg_sq"] for state in states],  # type: ignore[index]
+        [],
+        steps,
+        amsgrad=False,
+        lr=group["lr"],
+        beta1=beta1,
+        beta2=beta2,
+        weight_decay=group["weight_decay"],
+        eps=group["eps"],
+        maximize=False,
+        grad_scale=None,
+        found_inf=None,
+    )
+
+
+def clear_grads(optimizer: th.optim.Optimizer) -> None:
+    """``optimizer.zero_grad(set_to_none=True)`` without its profiling wrapper: every parameter's ``grad`` set to ``None``."""
+    for group in optimizer.param_groups:
+        for param in group["params"]:
+            param.grad = None
+
+
 @contextmanager
 def critic_weights_frozen(policy: TD3Policy) -> Iterator[None]:
     """
@@ -96,18 +166,18 @@ def td3_update(
     loss_fn = CRITIC_LOSSES[critic_loss]
     loss = sum(loss_fn(q, target_q) for q in current_q)
     assert isinstance(loss, th.Tensor)
-    policy.critic.optimizer.zero_grad(set_to_none=True)
+    clear_grads(policy.critic.optimizer)
     loss.backward()
-    policy.critic.optimizer.step()
+    adam_step(policy.critic.optimizer)
     actor_loss_value = None
     if update_actor:
         # the critic's weight gradients of the actor's loss, which SB3's TD3 computes here and then
         # discards (the critic's optimiser zeroes them), are not computed
         with critic_weights_frozen(policy):
             actor_loss = -policy.critic.q1_forward(data.observations, policy.actor(data.observations)).mean()
-            policy.actor.optimizer.zero_grad(set_to_none=True)
+            clear_grads(policy.actor.optimizer)
             actor_loss.backward()
-        policy.actor.optimizer.step()
+        adam_step(policy.actor.optimizer)
         polyak_update(policy.critic.parameters(), policy.critic_target.parameters(), tau)
         polyak_update(policy.actor.parameters(), policy.actor_target.parameters(), tau)
         actor_loss_value = actor_loss.item()

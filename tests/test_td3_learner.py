@@ -106,3 +106,73 @@ def test_polyak_update_is_sb3s_bit_for_bit() -> None:
         assert all(th.equal(a, b) for a, b in zip(ours, sb3s, strict=True))
     with pytest.raises(ValueError, match="2 parameters but 4 target"):
         foreach_polyak(params[:2], ours, 0.005)
+
+
+def _adam_pair(**kwargs) -> tuple[list[th.nn.Parameter], list[th.nn.Parameter], th.optim.Adam, th.optim.Adam]:
+    generator = th.Generator().manual_seed(0)
+    ours = [th.nn.Parameter(th.randn(shape, generator=generator)) for shape in [(30, 7), (30,), (1, 30), (1,)]]
+    reference = [th.nn.Parameter(param.detach().clone()) for param in ours]
+    return ours, reference, th.optim.Adam(ours, **kwargs), th.optim.Adam(reference, **kwargs)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"lr": 1e-3, "fused": True},
+        {"lr": 3e-4, "fused": True, "weight_decay": 1e-4, "betas": (0.8, 0.99), "eps": 1e-6},
+        {"lr": 1e-3},  # not fused: torch.optim's own step
+        {"lr": 1e-3, "fused": True, "amsgrad": True},  # AMSGrad: torch.optim's own step
+    ],
+)
+def test_adam_step_is_torch_optims_step_bit_for_bit(kwargs: dict) -> None:
+    from sb3_hiro.td3_learner import _fused_adam_direct, adam_step, clear_grads
+
+    ours, reference, ours_optimizer, reference_optimizer = _adam_pair(**kwargs)
+    direct = kwargs.get("fused", False) and not kwargs.get("amsgrad", False)
+    assert _fused_adam_direct(ours_optimizer) == direct
+    generator = th.Generator().manual_seed(1)
+    for step in range(6):
+        grads = [th.randn(param.shape, generator=generator) for param in ours]
+        if step == 3:  # a parameter without a gradient is skipped, as by torch.optim
+            grads[1] = None
+        if step == 4:  # a learning-rate schedule's change
+            for optimizer in (ours_optimizer, reference_optimizer):
+                optimizer.param_groups[0]["lr"] = 5e-4
+        clear_grads(ours_optimizer)
+        reference_optimizer.zero_grad(set_to_none=True)
+        for params in (ours, reference):
+            for param, grad in zip(params, grads, strict=True):
+                param.grad = None if grad is None else grad.clone()
+        adam_step(ours_optimizer)
+        reference_optimizer.step()
+        assert all(th.equal(a, b) for a, b in zip(ours, reference, strict=True)), step
+    for a, b in zip(ours, reference, strict=True):
+        for key in ("step", "exp_avg", "exp_avg_sq"):
+            assert th.equal(ours_optimizer.state[a][key], reference_optimizer.state[b][key]), key
+    assert all(param.grad is not None for param in ours)
+    clear_grads(ours_optimizer)
+    assert all(param.grad is None for param in ours)
+
+
+def test_adam_step_keeps_the_optimisers_hooks() -> None:
+    from sb3_hiro.td3_learner import _fused_adam_direct, adam_step
+
+    ours, _, optimizer, _ = _adam_pair(lr=1e-3, fused=True)
+    calls = []
+    handle = optimizer.register_step_post_hook(lambda *_: calls.append(1))
+    assert not _fused_adam_direct(optimizer)
+    for param in ours:
+        param.grad = th.ones_like(param)
+    adam_step(optimizer)
+    assert calls == [1]
+    handle.remove()
+    assert _fused_adam_direct(optimizer)
+
+
+def test_hiro_levels_take_the_direct_adam_step() -> None:
+    from sb3_hiro import HIRO
+    from sb3_hiro.td3_learner import _fused_adam_direct
+
+    model = HIRO("MlpPolicy", "PointMaze-v0", buffer_size=100, high_buffer_size=100)
+    for policy in (model.policy, model.high_policy):
+        assert _fused_adam_direct(policy.critic.optimizer) and _fused_adam_direct(policy.actor.optimizer)
