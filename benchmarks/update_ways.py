@@ -197,7 +197,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="AntMaze-v0", help="env ID")
     parser.add_argument("--warmup", type=int, default=1000, help="random env steps collected before the timings")
-    parser.add_argument("--updates", type=int, default=300, help="updates (or critic steps) per timed block")
+    parser.add_argument("--updates", type=int, default=300, help="updates per timed block")
     parser.add_argument("--repeats", type=int, default=3, help="interleaved timed blocks of each way")
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     parser.add_argument("--out", default="results/update_ways", help="output folder")
