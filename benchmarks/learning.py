@@ -30,6 +30,12 @@ running at the checkpoint is cut short)::
     python benchmarks/learning.py --env AntMaze-v0 --algos hiro --seeds 0 --steps 1000000 \\
         --eval-freq 50000 --eval-episodes 5 --checkpoint --resume --out results/antmaze
 
+``--best-so-far`` trains nothing: it re-evaluates the best model each run of the command has kept so
+far, as the run's end will, into ``best/`` (for a run still in progress; another process may be
+training it)::
+
+    python benchmarks/learning.py --env AntMaze-v0 --algos hiro --seeds 0 --best-so-far --out results/antmaze
+
 Besides the evaluation, each row of a HIRO run holds the
 low level's distance to its own subgoals over the training windows since the last evaluation, and
 the low level probed alone on fixed x, y subgoals (``low_level_probe``: ``--probe-trials`` moves in
@@ -375,6 +381,51 @@ def run(
     return str(path)
 
 
+def reevaluate_best(
+    algo: str,
+    env_id: str,
+    seed: int,
+    out: str,
+    tag: str = "",
+    best_episodes: int = 50,
+    gym_packages: tuple[str, ...] = (),
+) -> dict[str, Any] | None:
+    """
+    The model of a run's best evaluation so far (``models/<row>_seed<k>_best.zip``) re-evaluated on
+    ``best_episodes`` fresh episodes into ``best/<row>_seed<k>.csv``, as :func:`run` does at a run's
+    end: for a run still in progress (its rows so far in ``runs/<row>_seed<k>.csv``). The run's own
+    end writes the file again. Returns the row, or None where the run has no rows or no best model.
+
+    :raises ValueError: if the kept best model is not the one of the best evaluation of the rows
+    """
+    import_gym_packages(list(gym_packages))
+    import torch as th
+    from stable_baselines3 import TD3
+
+    from sb3_hiro import HIRO
+
+    th.set_num_threads(1)
+    name = f"{algo}{tag}"
+    path = Path(out) / "runs" / f"{name}_seed{seed}.csv"
+    best_model = Path(out) / "models" / f"{name}_seed{seed}_best.zip"
+    rows: list[dict[str, str]] = []
+    if path.exists():
+        with open(path, newline="") as f:
+            rows = list(csv.DictReader(f))
+    if not rows or not best_model.exists():
+        print(f"{name} seed {seed}: no {'best model' if rows else 'evaluations'} in {out}; nothing to re-evaluate", flush=True)
+        return None
+    best_row = max(rows, key=_score)  # the first of equals: the earliest, as run() keeps it
+    model = (TD3 if algo in FLAT else HIRO).load(best_model, env=make_env(env_id))
+    if model.num_timesteps != int(best_row["step"]):
+        raise ValueError(
+            f"--best-so-far: {best_model} was saved at step {model.num_timesteps}, but the best evaluation of {path} "
+            f"is at step {best_row['step']}; the run's rows and its best model disagree (was the run resumed from an "
+            "older checkpoint?)"
+        )
+    return write_best(model, env_id, best_row, best_episodes, seed, Path(out) / "best" / f"{name}_seed{seed}.csv")
+
+
 def write_diagnostics(
     model: Any, env_id: str, row: dict[str, Any], region: tuple[float, float, float, float] | None, path: Path
 ) -> dict[str, Any]:
@@ -645,6 +696,12 @@ def main() -> None:
         default=[],
         help="modules that register more envs, imported in every run (e.g. gymnasium_robotics), as rl-zoo3's flag",
     )
+    parser.add_argument(
+        "--best-so-far",
+        action="store_true",
+        help="train nothing: re-evaluate the best model kept so far by each run of the command (its rows in "
+        "<out>/runs, its model in <out>/models) on --best-episodes fresh episodes, as at a run's end; for runs in progress",
+    )
     parser.add_argument("--plot-only", action="store_true")
     args = parser.parse_args()
     try:
@@ -662,7 +719,28 @@ def main() -> None:
     if not 0.0 < args.probe_fraction <= 1.0:
         parser.error(f"--probe-fraction must be in (0, 1] (a share of the goal half-range), got {args.probe_fraction}")
 
-    if not args.plot_only:
+    if args.best_so_far and (args.plot_only or args.best_episodes == 0):
+        parser.error("--best-so-far re-evaluates on --best-episodes episodes: give it a positive number, without --plot-only")
+
+    if args.best_so_far:
+        jobs = [(algo, seed) for seed in args.seeds for algo in args.algos]
+        with ProcessPoolExecutor(max_workers=args.workers) as pool:
+            futures = [
+                pool.submit(
+                    reevaluate_best,
+                    algo,
+                    args.env,
+                    seed,
+                    args.out,
+                    args.tag,
+                    args.best_episodes,
+                    tuple(args.gym_packages),
+                )
+                for algo, seed in jobs
+            ]
+            for future in futures:
+                future.result()
+    elif not args.plot_only:
         jobs = [(algo, seed) for seed in args.seeds for algo in args.algos]
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
             futures = [

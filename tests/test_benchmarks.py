@@ -159,6 +159,23 @@ def test_runs_keep_their_best_evaluation_and_summarise(learning: ModuleType, tmp
     assert entry["algo"] == "hiro" and entry["n_seeds"] == 1 and entry["final_step"] == 300 and entry["best_n_seeds"] == 1
     assert (tmp_path / "summary.csv").exists()
 
+    # --best-so-far: the same re-evaluation from the files alone, as for a run in progress
+    (tmp_path / "best" / "hiro_seed0.csv").unlink()
+    again = learning.reevaluate_best("hiro", "PointMaze-v0", 0, str(tmp_path), best_episodes=2)
+    with open(tmp_path / "best" / "hiro_seed0.csv") as f:
+        (rewritten,) = list(csv.DictReader(f))
+    assert rewritten == best and again is not None and str(again["best_step"]) == best["best_step"]
+    assert learning.reevaluate_best("hiro", "PointMaze-v0", 1, str(tmp_path)) is None  # no such run
+    # rows that make another evaluation the best than the kept model's: refused, not a wrong row
+    other = next(row for row in rows if row["step"] != best["best_step"])
+    other["success_rate"] = "2.0"
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    with pytest.raises(ValueError, match="disagree"):
+        learning.reevaluate_best("hiro", "PointMaze-v0", 0, str(tmp_path), best_episodes=2)
+
 
 def test_the_best_is_the_highest_success_then_the_smallest_distance(learning: ModuleType) -> None:
     rows = [
