@@ -18,6 +18,10 @@ Then it times, interleaved on the same sampled batches:
   optimiser state). Its values and gradients are checked equal to SB3's bit for bit on the batches;
 - ``sb3_hiro``'s update with its two losses compiled by ``torch.compile`` (the critic's, with the
   target computation, and the actor's), the optimisers and target updates unchanged.
+- ``sb3_hiro``'s update on two threads (:func:`td3_update_two_threads`): the target computation,
+  the second critic's loss and backward, and the critic's target update on a worker thread beside
+  the main thread's work; the same operations on the same tensors, so the same result bit for bit
+  (checked on the batches).
 
 Usage::
 
@@ -35,6 +39,7 @@ import os
 import sys
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import torch as th
@@ -45,7 +50,7 @@ from torch.utils._python_dispatch import TorchDispatchMode
 
 import sb3_hiro  # noqa: F401  (registers the envs)
 from sb3_hiro import HIRO, td3_learner
-from sb3_hiro.td3_learner import CRITIC_LOSSES, critic_weights_frozen, polyak_update
+from sb3_hiro.td3_learner import CRITIC_LOSSES, adam_step, clear_grads, critic_weights_frozen, polyak_update
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from throughput import git_commit, matmul_peak_gflops
@@ -149,6 +154,93 @@ def same_as_sb3s(critic: Any, forward: Callable, batches: list[ReplayBufferSampl
     return True
 
 
+def td3_update_two_threads(
+    pool: ThreadPoolExecutor,
+    policy: Any,
+    data: ReplayBufferSamples,
+    gamma: float,
+    target_noise: tuple[th.Tensor, th.Tensor],
+    update_actor: bool,
+    tau: float,
+    critic_loss: str = "huber",
+) -> tuple[float, float | None]:
+    """
+    ``td3_learner.td3_update`` with work that does not depend on the main thread's moved to
+    ``pool``'s worker: the target computation (beside the critic's input), the loss and backward of
+    every critic but the first (beside the first's) and the critic's target update (beside the
+    actor's step). The same operations on the same tensors, one thread each: the same result, bit
+    for bit. The target noise comes from torch's global generator, as in ``td3_update``.
+    """
+    critic = policy.critic
+
+    def targets() -> th.Tensor:
+        with th.no_grad():
+            noise = th.randn(data.actions.shape, device=data.actions.device)
+            std, clip = target_noise
+            noise = th.maximum(th.minimum(noise * std, clip), -clip)
+            next_actions = (policy.actor_target(data.next_observations) + noise).clamp(-1, 1)
+            next_q = th.cat(policy.critic_target(data.next_observations, next_actions), dim=1)
+            next_q, _ = th.min(next_q, dim=1, keepdim=True)
+            return data.rewards + (1 - data.dones) * gamma * next_q
+
+    target_job = pool.submit(targets)
+    with th.set_grad_enabled(not critic.share_features_extractor):  # as ContinuousCritic.forward
+        features = critic.extract_features(data.observations, critic.features_extractor)
+    critic_input = th.cat([features, data.actions], dim=1)
+    loss_fn = CRITIC_LOSSES[critic_loss]
+    clear_grads(critic.optimizer)
+    target_q = target_job.result()
+
+    def critic_loss_and_backward(q_net: nn.Module) -> th.Tensor:
+        loss = loss_fn(q_net(critic_input), target_q)
+        loss.backward()
+        return loss
+
+    others = [pool.submit(critic_loss_and_backward, q_net) for q_net in critic.q_networks[1:]]
+    losses = [critic_loss_and_backward(critic.q_networks[0])] + [job.result() for job in others]
+    loss = sum(losses)
+    assert isinstance(loss, th.Tensor)
+    adam_step(critic.optimizer)
+    actor_loss_value = None
+    if update_actor:
+        critic_targets = pool.submit(polyak_update, critic.parameters(), policy.critic_target.parameters(), tau)
+        with critic_weights_frozen(policy):
+            actor_loss = -critic.q1_forward(data.observations, policy.actor(data.observations)).mean()
+            clear_grads(policy.actor.optimizer)
+            actor_loss.backward()
+        adam_step(policy.actor.optimizer)
+        critic_targets.result()
+        polyak_update(policy.actor.parameters(), policy.actor_target.parameters(), tau)
+        actor_loss_value = actor_loss.item()
+    return loss.item(), actor_loss_value
+
+
+def same_update(policy: Any, update: Callable, other: Callable, batches: list[ReplayBufferSamples], delay: int) -> bool:
+    """
+    Whether two update functions (``(policy, data, update_actor)``) return the same losses and leave
+    copies of ``policy`` and of its optimisers' states equal, bit for bit.
+    """
+    import copy
+
+    copies = [copy.deepcopy(policy) for _ in range(2)]
+    results = []
+    for fn, policy_copy in zip((update, other), copies, strict=True):
+        th.manual_seed(1)
+        results.append([fn(policy_copy, batches[i % len(batches)], (i + 1) % delay == 0) for i in range(2 * delay + 1)])
+    first, second = copies
+    states = [
+        (a, b)
+        for optimizer_a, optimizer_b in (
+            (first.critic.optimizer, second.critic.optimizer),
+            (first.actor.optimizer, second.actor.optimizer),
+        )
+        for state_a, state_b in zip(optimizer_a.state.values(), optimizer_b.state.values(), strict=True)
+        for a, b in zip(state_a.values(), state_b.values(), strict=True)
+    ]
+    tensors = [*zip(first.state_dict().values(), second.state_dict().values(), strict=True), *states]
+    return results[0] == results[1] and all(th.equal(a, b) for a, b in tensors)
+
+
 def td3_update_compiled(
     policy: Any, gamma: float, target_noise: tuple[th.Tensor, th.Tensor], tau: float, critic_loss: str
 ) -> Callable[[ReplayBufferSamples, bool, th.Generator | None], float]:
@@ -244,6 +336,25 @@ def main() -> None:
             for critic in critics:
                 del critic.forward
 
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="update_ways")
+    pool.submit(th.set_num_threads, args.threads).result()
+
+    def sequential_update(policy_: Any, data: ReplayBufferSamples, update_actor: bool) -> tuple[float, float | None]:
+        return td3_learner.td3_update(
+            policy_, data, model.gamma, learner.target_noise, update_actor, learner.tau, learner.critic_loss
+        )
+
+    def two_threads_update(policy_: Any, data: ReplayBufferSamples, update_actor: bool) -> tuple[float, float | None]:
+        return td3_update_two_threads(
+            pool, policy_, data, model.gamma, learner.target_noise, update_actor, learner.tau, learner.critic_loss
+        )
+
+    same = same_update(policy, sequential_update, two_threads_update, batches, delay)
+    print(f"the update on two threads is sb3_hiro's, bit for bit: {same}")
+
+    def two_threads(i: int) -> None:
+        two_threads_update(policy, batches[i % len(batches)], (i + 1) % delay == 0)
+
     def torch_optim(i: int) -> None:
         direct = td3_learner.adam_step, td3_learner.clear_grads
         td3_learner.adam_step = lambda optimizer: optimizer.step()
@@ -258,6 +369,7 @@ def main() -> None:
         "update, torch.optim's Adam step and zero_grad": torch_optim,
         "update, twin critics batched": batched,
         "update, torch.compile": compiled,
+        "update, two threads": two_threads,
     }
 
     rows = []

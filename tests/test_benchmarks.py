@@ -353,6 +353,28 @@ def test_update_ways_batched_twin_critics_and_matmul_count() -> None:
     assert all(th.equal(value, before[key]) for key, value in policy.state_dict().items())  # only the storage moved
     assert ways.same_as_sb3s(policy.critic, forward, batches, F.smooth_l1_loss)
 
+    # the update on two threads: sb3_hiro's, bit for bit (losses, weights, optimiser states)
+    from concurrent.futures import ThreadPoolExecutor
+
+    from sb3_hiro.td3_learner import td3_update
+
+    noise = (th.full((3,), 0.2), th.full((3,), 0.5))
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        assert ways.same_update(
+            policy,
+            lambda p, data, actor: td3_update(p, data, 0.99, noise, actor, 0.005),
+            lambda p, data, actor: ways.td3_update_two_threads(pool, p, data, 0.99, noise, actor, 0.005),
+            batches,
+            delay=2,
+        )
+        assert not ways.same_update(  # the check tells a different update apart
+            policy,
+            lambda p, data, actor: td3_update(p, data, 0.99, noise, actor, 0.005),
+            lambda p, data, actor: td3_update(p, data, 0.98, noise, actor, 0.005),
+            batches,
+            delay=2,
+        )
+
     recorder = ways.MatmulRecorder()
     with recorder:
         policy.critic(batches[0].observations, batches[0].actions)
