@@ -9,16 +9,19 @@ update cycle (``policy_delay`` updates, the actor in the last), replays each alo
 shapes and strides, and prints the rate of the matmuls alone beside the rate of the whole update.
 Then it times, interleaved on the same sampled batches:
 
-- ``sb3_hiro``'s update (``td3_learner.td3_update``), SB3's twin critics run one after the other;
+- ``sb3_hiro``'s update (``td3_learner.td3_update``), SB3's twin critics run one after the other,
+  its gradients computed by hand with autograd's ops where the networks are SB3's default MLPs;
+- the same update through autograd (``loss.backward()``, ``td3_update(..., autograd=True)``);
 - the same update with ``torch.optim``'s ``Adam.step`` and ``zero_grad`` in place of
   ``td3_learner.adam_step`` and ``clear_grads`` (the same kernel, through ``torch.optim``'s Python);
 - the same update with the twin critics' hidden layers as one ``baddbmm`` per layer for both
   critics (:func:`batched_twin_forward`), on their weights laid side by side in memory so that the
   stacked weights are a view, not a copy, and the parameters stay SB3's (the same state dict and
-  optimiser state). Its values and gradients are checked equal to SB3's bit for bit on the batches;
-- ``sb3_hiro``'s update with its two losses compiled by ``torch.compile`` (the critic's, with the
-  target computation, and the actor's), the optimisers and target updates unchanged.
-- ``sb3_hiro``'s update on two threads (:func:`td3_update_two_threads`): the target computation,
+  optimiser state). Its values and gradients are checked equal to SB3's bit for bit on the batches.
+  The update runs through autograd then (the critic's forward is replaced);
+- the autograd update with its two losses compiled by ``torch.compile`` (the critic's, with the
+  target computation, and the actor's), the optimisers and target updates unchanged;
+- the autograd update on two threads (:func:`td3_update_two_threads`): the target computation,
   the second critic's loss and backward, and the critic's target update on a worker thread beside
   the main thread's work; the same operations on the same tensors, so the same result bit for bit
   (checked on the batches).
@@ -355,6 +358,19 @@ def main() -> None:
     def two_threads(i: int) -> None:
         two_threads_update(policy, batches[i % len(batches)], (i + 1) % delay == 0)
 
+    def through_autograd(i: int) -> None:
+        data = batches[i % len(batches)]
+        td3_learner.td3_update(
+            policy,
+            data,
+            model.gamma,
+            learner.target_noise,
+            (i + 1) % delay == 0,
+            learner.tau,
+            learner.critic_loss,
+            autograd=True,
+        )
+
     def torch_optim(i: int) -> None:
         direct = td3_learner.adam_step, td3_learner.clear_grads
         td3_learner.adam_step = lambda optimizer: optimizer.step()
@@ -366,6 +382,7 @@ def main() -> None:
 
     ways: dict[str, Callable[[int], None]] = {
         "update (sb3_hiro)": eager,
+        "update through autograd": through_autograd,
         "update, torch.optim's Adam step and zero_grad": torch_optim,
         "update, twin critics batched": batched,
         "update, torch.compile": compiled,

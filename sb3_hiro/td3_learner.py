@@ -11,17 +11,28 @@ units of its actor. The policy itself stays SB3's: ``model.policy`` and ``model.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
+from typing import NamedTuple
 
 import numpy as np
 import torch as th
+from stable_baselines3.common.policies import BaseModel, ContinuousCritic
 from stable_baselines3.common.type_aliases import ReplayBufferSamples, Schedule
-from stable_baselines3.td3.policies import TD3Policy
+from stable_baselines3.td3.policies import Actor, TD3Policy
+from torch import nn
 from torch.nn import functional as F
 
 #: the critic losses: the release's Huber (delta 1) and SB3's TD3 mean squared error
 CRITIC_LOSSES: dict[str, Callable[[th.Tensor, th.Tensor], th.Tensor]] = {"huber": F.smooth_l1_loss, "mse": F.mse_loss}
+
+_MEAN = 1  # at::Reduction::Mean
+#: each critic loss's gradient with respect to the values, the op autograd runs (``grad``: the loss's own gradient)
+CRITIC_LOSS_BACKWARDS: dict[str, Callable[[th.Tensor, th.Tensor, th.Tensor], th.Tensor]] = {
+    "huber": lambda grad, values, target: th.ops.aten.smooth_l1_loss_backward(grad, values, target, _MEAN, 1.0),
+    "mse": lambda grad, values, target: th.ops.aten.mse_loss_backward(grad, values, target, _MEAN),
+}
 
 
 def polyak_update(params: Iterable[th.Tensor], target_params: Iterable[th.Tensor], tau: float) -> None:
@@ -130,6 +141,260 @@ def critic_weights_frozen(policy: TD3Policy) -> Iterator[None]:
             param.requires_grad_(True)
 
 
+class MLPLayers(NamedTuple):
+    """An SB3 ``create_mlp`` network as its ``Linear`` layers and the activation after each (None, "relu" or "tanh")."""
+
+    linears: list[nn.Linear]
+    activations: list[str | None]
+
+
+def mlp_layers(net: nn.Module, last: str | None) -> MLPLayers | None:
+    """
+    ``net``'s layers if it is an ``nn.Sequential`` of ``Linear`` layers with biases, a ``ReLU`` (not in
+    place) after each but the last and ``last`` (None or ``"tanh"``) after the last: what SB3's
+    ``create_mlp`` builds for TD3 with its default activation. None for any other network.
+    """
+    if type(net) is not nn.Sequential:
+        return None
+    linears: list[nn.Linear] = []
+    activations: list[str | None] = []
+    for module in net:
+        if type(module) is nn.Linear and module.bias is not None:
+            linears.append(module)
+            activations.append(None)
+        elif type(module) is nn.ReLU and not module.inplace and activations and activations[-1] is None:
+            activations[-1] = "relu"
+        elif type(module) is nn.Tanh and activations and activations[-1] is None:
+            activations[-1] = "tanh"
+        else:
+            return None
+    if not linears or any(act != "relu" for act in activations[:-1]) or activations[-1] != last:
+        return None
+    return MLPLayers(linears, activations)
+
+
+def mlp_forward(layers: MLPLayers, x: th.Tensor) -> tuple[list[th.Tensor], th.Tensor]:
+    """
+    The network's output for ``x`` through the ops its modules run (``F.linear``, ``relu``, ``tanh``),
+    with each layer's input kept for :func:`mlp_backward`. Run it under ``torch.no_grad()``.
+
+    :return: the input of each layer, and the output
+    """
+    inputs = []
+    for linear, activation in zip(layers.linears, layers.activations, strict=True):
+        inputs.append(x)
+        x = F.linear(x, linear.weight, linear.bias)
+        if activation == "relu":
+            x = th.relu(x)
+        elif activation == "tanh":
+            x = th.tanh(x)
+    return inputs, x
+
+
+def mlp_backward(
+    layers: MLPLayers,
+    inputs: list[th.Tensor],
+    output: th.Tensor,
+    grad: th.Tensor,
+    weight_grads: bool = True,
+    input_grad: bool = False,
+) -> th.Tensor | None:
+    """
+    Back-propagate ``grad`` (the loss's gradient with respect to ``output``) through the network of
+    :func:`mlp_forward` with the ops and operands torch's autograd runs for it, so every gradient is
+    autograd's bit for bit (tested): ``threshold_backward`` and ``tanh_backward`` for the
+    activations; for ``y = x W^T + b`` (``addmm``'s backward with SB3's layouts) ``dW = g^T x``,
+    ``db = sum_rows(g)``, ``dx = g W``.
+
+    :param weight_grads: set each layer's ``weight.grad`` and ``bias.grad`` (their former values are replaced)
+    :param input_grad: return the gradient with respect to the network's input
+    :return: that gradient, or None
+    """
+    n_layers = len(layers.linears)
+    for i in reversed(range(n_layers)):
+        linear, activation = layers.linears[i], layers.activations[i]
+        result = output if i == n_layers - 1 else inputs[i + 1]
+        if activation == "relu":
+            grad = th.ops.aten.threshold_backward(grad, result, 0)
+        elif activation == "tanh":
+            grad = th.ops.aten.tanh_backward(grad, result)
+        x = inputs[i]
+        next_grad = None
+        if i > 0 or input_grad:
+            # autograd's mm_mat1_backward: a column-major input gets its gradient in column-major order
+            column_major = x.dim() == 2 and x.stride(0) == 1 and x.stride(1) == x.size(0)
+            next_grad = linear.weight.t().mm(grad.t()).t() if column_major else grad.mm(linear.weight)
+        if weight_grads:
+            linear.weight.grad = grad.t().mm(x)
+            linear.bias.grad = grad.sum([0], keepdim=True).view(linear.bias.shape)
+        if next_grad is not None:
+            grad = next_grad
+    return grad if input_grad else None
+
+
+class _Networks(NamedTuple):
+    """The layers of a TD3 policy's four networks, for :func:`td3_update`'s hand-written backward."""
+
+    actor: MLPLayers
+    actor_target: MLPLayers
+    critics: list[MLPLayers]
+    critic_targets: list[MLPLayers]
+    all_modules: list[nn.Module]
+    parameters: list[th.Tensor]
+
+
+#: per policy: the modules its networks were read from, and the networks (None: not by hand)
+_NETWORKS: weakref.WeakKeyDictionary[TD3Policy, tuple[tuple[nn.Module, ...], _Networks | None]] = weakref.WeakKeyDictionary()
+
+
+def _policy_modules(policy: TD3Policy) -> tuple[nn.Module, ...]:
+    actor, critic, actor_target, critic_target = policy.actor, policy.critic, policy.actor_target, policy.critic_target
+    return (
+        actor,
+        critic,
+        actor_target,
+        critic_target,
+        actor.mu,
+        actor_target.mu,
+        *critic.q_networks,
+        *critic_target.q_networks,
+    )
+
+
+def _read_networks(policy: TD3Policy) -> _Networks | None:
+    actor, critic, actor_target, critic_target = policy.actor, policy.critic, policy.actor_target, policy.critic_target
+    # SB3's own forward passes, which the hand-written path runs the ops of
+    for module in (actor, actor_target):
+        if type(module).forward is not Actor.forward or type(module).extract_features is not BaseModel.extract_features:
+            return None
+    for module in (critic, critic_target):
+        methods = ("forward", "q1_forward", "extract_features")
+        if any(getattr(type(module), name) is not getattr(ContinuousCritic, name) for name in methods):
+            return None
+    if critic.share_features_extractor or len(critic.q_networks) != len(critic_target.q_networks):
+        return None
+    extractors = [
+        actor.features_extractor,
+        critic.features_extractor,
+        actor_target.features_extractor,
+        critic_target.features_extractor,
+    ]
+    if any(next(extractor.parameters(), None) is not None for extractor in extractors):
+        return None  # an extractor with weights learns through autograd
+    actor_layers, actor_target_layers = mlp_layers(actor.mu, "tanh"), mlp_layers(actor_target.mu, "tanh")
+    critics = [mlp_layers(net, None) for net in critic.q_networks]
+    critic_targets = [mlp_layers(net, None) for net in critic_target.q_networks]
+    if actor_layers is None or actor_target_layers is None or None in critics or None in critic_targets:
+        return None
+    roots = (actor, critic, actor_target, critic_target)
+    parameters = [param for root in roots for param in root.parameters()]
+    layer_parameters = {
+        id(param)
+        for layers in (actor_layers, actor_target_layers, *critics, *critic_targets)
+        for linear in layers.linears  # type: ignore[union-attr]
+        for param in (linear.weight, linear.bias)
+    }
+    if len(parameters) != len(layer_parameters) or any(id(param) not in layer_parameters for param in parameters):
+        return None  # weights outside the networks' layers
+    all_modules = [module for root in roots for module in root.modules()]
+    return _Networks(actor_layers, actor_target_layers, critics, critic_targets, all_modules, parameters)  # type: ignore[arg-type]
+
+
+def hand_written_networks(policy: TD3Policy) -> _Networks | None:
+    """
+    The layers of ``policy``'s networks if :func:`td3_update` may back-propagate by hand through
+    them: SB3's ``Actor`` and ``ContinuousCritic`` with their own forward passes, ``create_mlp``
+    networks with ReLU (the actor's ending in tanh), features extractors without weights (SB3's
+    flatten extractors) not shared between actor and critic, and nothing that autograd's path would
+    run and this one would not: no module or parameter hooks, no forward set on an instance, every
+    weight trainable, anomaly detection off. None otherwise (the update then goes through autograd).
+    """
+    modules = _policy_modules(policy)
+    cached = _NETWORKS.get(policy)
+    if cached is None or len(cached[0]) != len(modules) or any(a is not b for a, b in zip(cached[0], modules, strict=False)):
+        cached = (modules, _read_networks(policy))
+        _NETWORKS[policy] = cached
+    networks = cached[1]
+    if networks is None or th.is_anomaly_enabled() or _global_module_hooks():
+        return None
+    for module in networks.all_modules:
+        if module._forward_hooks or module._forward_pre_hooks or module._backward_hooks or module._backward_pre_hooks:
+            return None
+        if "forward" in module.__dict__ or "q1_forward" in module.__dict__:  # a forward set on the instance
+            return None
+    for param in networks.parameters:
+        if not param.requires_grad or param._backward_hooks or getattr(param, "_post_accumulate_grad_hooks", None):
+            return None
+    return networks
+
+
+def _global_module_hooks() -> bool:
+    from torch.nn.modules import module
+
+    names = ("_global_forward_hooks", "_global_forward_pre_hooks", "_global_backward_hooks", "_global_backward_pre_hooks")
+    return any(getattr(module, name, None) for name in names)
+
+
+def _td3_update_by_hand(
+    policy: TD3Policy,
+    networks: _Networks,
+    data: ReplayBufferSamples,
+    gamma: float,
+    target_noise: tuple[th.Tensor, th.Tensor],
+    update_actor: bool,
+    tau: float,
+    critic_loss: str,
+    generator: th.Generator | None,
+) -> tuple[float, float | None]:
+    """:func:`td3_update` with the backward passes written out (:func:`mlp_backward`): autograd's ops, no graph."""
+    critic, actor = policy.critic, policy.actor
+    with th.no_grad():
+        # the target: clipped double Q with target policy smoothing
+        noise = th.randn(data.actions.shape, generator=generator, device=data.actions.device)
+        std, clip = target_noise
+        noise = th.maximum(th.minimum(noise * std, clip), -clip)
+        next_features = policy.actor_target.extract_features(data.next_observations, policy.actor_target.features_extractor)
+        next_actions = (mlp_forward(networks.actor_target, next_features)[1] + noise).clamp(-1, 1)
+        critic_target = policy.critic_target
+        next_input = th.cat(
+            [critic_target.extract_features(data.next_observations, critic_target.features_extractor), next_actions], dim=1
+        )
+        next_q = th.cat([mlp_forward(layers, next_input)[1] for layers in networks.critic_targets], dim=1)
+        next_q, _ = th.min(next_q, dim=1, keepdim=True)
+        target_q = data.rewards + (1 - data.dones) * gamma * next_q
+        # the critics' loss and its gradients
+        critic_input = th.cat([critic.extract_features(data.observations, critic.features_extractor), data.actions], dim=1)
+        runs = [mlp_forward(layers, critic_input) for layers in networks.critics]
+        loss_fn, loss_backward = CRITIC_LOSSES[critic_loss], CRITIC_LOSS_BACKWARDS[critic_loss]
+        loss = sum(loss_fn(values, target_q) for _, values in runs)
+        assert isinstance(loss, th.Tensor)
+        one = th.ones_like(loss)  # what backward() starts from
+        clear_grads(critic.optimizer)
+        for layers, (inputs, values) in zip(networks.critics, runs, strict=True):
+            mlp_backward(layers, inputs, values, loss_backward(one, values, target_q))
+    adam_step(critic.optimizer)
+    actor_loss_value = None
+    if update_actor:
+        with th.no_grad():
+            # the actor's loss -Q1(s, mu(s)) and its gradient through the critic to the actor's weights
+            actor_inputs, actions = mlp_forward(
+                networks.actor, actor.extract_features(data.observations, actor.features_extractor)
+            )
+            features = critic.extract_features(data.observations, critic.features_extractor)
+            q_inputs, q_values = mlp_forward(networks.critics[0], th.cat([features, actions], dim=1))
+            actor_loss = -q_values.mean()
+            grad = one.neg().expand(q_values.shape) / q_values.numel()  # the gradient of -mean(Q1), as autograd's
+            input_grad = mlp_backward(networks.critics[0], q_inputs, q_values, grad, weight_grads=False, input_grad=True)
+            assert input_grad is not None
+            clear_grads(actor.optimizer)
+            mlp_backward(networks.actor, actor_inputs, actions, input_grad.narrow(1, features.shape[1], actions.shape[1]))
+        adam_step(actor.optimizer)
+        polyak_update(critic.parameters(), policy.critic_target.parameters(), tau)
+        polyak_update(actor.parameters(), policy.actor_target.parameters(), tau)
+        actor_loss_value = actor_loss.item()
+    return loss.item(), actor_loss_value
+
+
 def td3_update(
     policy: TD3Policy,
     data: ReplayBufferSamples,
@@ -139,10 +404,16 @@ def td3_update(
     tau: float,
     critic_loss: str = "huber",
     generator: th.Generator | None = None,
+    autograd: bool = False,
 ) -> tuple[float, float | None]:
     """
     One TD3 update of a policy: twin critics, clipped target policy smoothing, delayed actor and
     target updates.
+
+    Where the policy's networks allow it (:func:`hand_written_networks`: SB3's default MLPs), the
+    gradients are computed by hand with the ops autograd would run, without building its graph: the
+    same update bit for bit (tested against SB3's TD3 update), in less time. Otherwise, or with
+    ``autograd=True``, it goes through ``loss.backward()``.
 
     :param policy: the level's TD3 policy
     :param data: a minibatch (actions scaled to [-1, 1])
@@ -152,8 +423,14 @@ def td3_update(
     :param tau: the soft update coefficient of the target networks
     :param critic_loss: ``"huber"`` or ``"mse"``
     :param generator: random generator of the target policy noise (default: torch's global one)
+    :param autograd: take autograd's path even where the hand-written backward applies
     :return: critic loss, actor loss (None if not updated)
     """
+    if critic_loss not in CRITIC_LOSSES:
+        raise ValueError(f"Unknown critic_loss={critic_loss!r}; allowed values are {list(CRITIC_LOSSES)}")
+    networks = None if autograd else hand_written_networks(policy)
+    if networks is not None:
+        return _td3_update_by_hand(policy, networks, data, gamma, target_noise, update_actor, tau, critic_loss, generator)
     with th.no_grad():
         noise = th.randn(data.actions.shape, generator=generator, device=data.actions.device)
         std, clip = target_noise

@@ -1,4 +1,7 @@
-"""The per-level TD3 learner: its update is SB3's TD3 update, with the actor step's unused critic gradients skipped."""
+"""
+The per-level TD3 learner: its update is SB3's TD3 update, bit for bit, with the actor step's unused
+critic gradients skipped, and by hand (no autograd graph) where the networks are SB3's default MLPs.
+"""
 
 from __future__ import annotations
 
@@ -14,7 +17,7 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.td3.policies import MultiInputPolicy, TD3Policy
 from torch.nn import functional as F
 
-from sb3_hiro.td3_learner import td3_update
+from sb3_hiro.td3_learner import hand_written_networks, mlp_backward, mlp_forward, mlp_layers, td3_update
 
 
 class _LinearExtractor(BaseFeaturesExtractor):
@@ -31,15 +34,17 @@ class _LinearExtractor(BaseFeaturesExtractor):
         return th.tanh(self.linear(flat))
 
 
-def _reference_update(policy: TD3Policy, data: ReplayBufferSamples, gamma: float, target_noise, tau: float) -> None:
-    """SB3's TD3 update as written in ``TD3.train`` (Huber loss): the actor loss back-propagates into the critic too."""
+def _reference_update(
+    policy: TD3Policy, data: ReplayBufferSamples, gamma: float, target_noise, tau: float, loss_fn=F.smooth_l1_loss
+) -> None:
+    """SB3's TD3 update as written in ``TD3.train`` (Huber loss by default); the actor loss back-propagates into the critic."""
     with th.no_grad():
         std, clip = target_noise
         noise = th.maximum(th.minimum(th.randn(data.actions.shape) * std, clip), -clip)
         next_actions = (policy.actor_target(data.next_observations) + noise).clamp(-1, 1)
         next_q, _ = th.min(th.cat(policy.critic_target(data.next_observations, next_actions), dim=1), dim=1, keepdim=True)
         target_q = data.rewards + (1 - data.dones) * gamma * next_q
-    loss = sum(F.smooth_l1_loss(q, target_q) for q in policy.critic(data.observations, data.actions))
+    loss = sum(loss_fn(q, target_q) for q in policy.critic(data.observations, data.actions))
     policy.critic.optimizer.zero_grad(set_to_none=True)
     loss.backward()
     policy.critic.optimizer.step()
@@ -90,6 +95,152 @@ def test_update_matches_sb3s_td3_update(share_features_extractor: bool, dict_obs
         assert th.equal(ours_value, reference_value), name
     # the critic learns again after the actor step
     assert all(param.requires_grad for param in ours.critic.parameters())
+
+
+def _policy_and_data(dict_obs: bool = False, batch: int = 8, **kwargs) -> tuple[TD3Policy, ReplayBufferSamples]:
+    obs_space: gym.Space
+    if dict_obs:
+        obs_space = gym.spaces.Dict({"a": gym.spaces.Box(-1, 1, (3,)), "b": gym.spaces.Box(-1, 1, (2,))})
+    else:
+        obs_space = gym.spaces.Box(-np.inf, np.inf, (5,), np.float32)
+    th.manual_seed(0)
+    policy_class = MultiInputPolicy if dict_obs else TD3Policy
+    policy = policy_class(
+        obs_space, gym.spaces.Box(-1, 1, (2,), np.float32), lambda _: 1e-3, **{"net_arch": [16, 16], **kwargs}
+    )
+
+    def obs() -> th.Tensor | dict[str, th.Tensor]:
+        return {"a": th.randn(batch, 3), "b": th.randn(batch, 2)} if dict_obs else th.randn(batch, 5)
+
+    rewards, dones = th.randn(batch, 1), (th.rand(batch, 1) < 0.3).float()
+    return policy, ReplayBufferSamples(obs(), th.rand(batch, 2) * 2 - 1, obs(), dones, rewards)  # type: ignore[arg-type]
+
+
+def _same_policies(first: TD3Policy, second: TD3Policy) -> bool:
+    optimizer_states = [
+        (a, b)
+        for name in ("actor", "critic")
+        for state_a, state_b in zip(
+            getattr(first, name).optimizer.state.values(), getattr(second, name).optimizer.state.values(), strict=True
+        )
+        for a, b in zip(state_a.values(), state_b.values(), strict=True)
+    ]
+    tensors = [*zip(first.state_dict().values(), second.state_dict().values(), strict=True), *optimizer_states]
+    return all(th.equal(a, b) for a, b in tensors)
+
+
+@pytest.mark.parametrize(
+    "critic_loss, kwargs, dict_obs, batch",
+    [
+        ("huber", {}, False, 8),
+        ("mse", {}, False, 8),
+        ("huber", {"n_critics": 1}, False, 8),
+        ("huber", {"n_critics": 3, "net_arch": [16, 8, 4]}, False, 8),
+        ("huber", {"net_arch": []}, False, 8),
+        ("mse", {"net_arch": {"pi": [8], "qf": [16, 16]}}, False, 1),
+        ("huber", {}, True, 8),
+    ],
+)
+def test_the_hand_written_backward_is_sb3s_td3_update(critic_loss: str, kwargs: dict, dict_obs: bool, batch: int) -> None:
+    """SB3's default networks take the hand-written path, and it updates as SB3's TD3 does, bit for bit."""
+    ours, data = _policy_and_data(dict_obs, batch, **kwargs)
+    assert hand_written_networks(ours) is not None
+    reference = copy.deepcopy(ours)
+    target_noise = (th.full((2,), 0.2), th.full((2,), 0.5))
+    loss_fn = {"huber": F.smooth_l1_loss, "mse": F.mse_loss}[critic_loss]
+    for step in range(4):  # SB3's TD3 update, the actor's step in each
+        th.manual_seed(step)
+        td3_update(ours, data, 0.99, target_noise, True, 0.005, critic_loss)
+        th.manual_seed(step)
+        _reference_update(reference, data, 0.99, target_noise, 0.005, loss_fn)
+        assert _same_policies(ours, reference), step
+    autograd = copy.deepcopy(ours)
+    for step in range(5):  # a policy delay of 2, against autograd's path
+        th.manual_seed(step)
+        losses = td3_update(ours, data, 0.99, target_noise, step % 2 == 1, 0.005, critic_loss)
+        th.manual_seed(step)
+        assert losses == td3_update(autograd, data, 0.99, target_noise, step % 2 == 1, 0.005, critic_loss, autograd=True)
+    assert _same_policies(ours, autograd)
+
+
+def test_the_hand_written_backward_is_autograds_for_column_major_inputs() -> None:
+    th.manual_seed(0)
+    net = th.nn.Sequential(th.nn.Linear(6, 5), th.nn.ReLU(), th.nn.Linear(5, 3), th.nn.Tanh())
+    layers = mlp_layers(net, "tanh")
+    assert layers is not None
+    x = th.randn(6, 4).t()  # column-major, as an input's transpose
+    grad = th.randn(4, 3)
+    leaf = x.detach().requires_grad_(True)
+    net(leaf).backward(grad)
+    expected = [leaf.grad, *[param.grad for param in net.parameters()]]
+    net.zero_grad(set_to_none=True)
+    with th.no_grad():
+        inputs, output = mlp_forward(layers, x)
+        input_grad = mlp_backward(layers, inputs, output, grad, input_grad=True)
+    ours = [input_grad, *[param.grad for param in net.parameters()]]
+    assert all(th.equal(a, b) for a, b in zip(expected, ours, strict=True))
+
+
+def _subclassed_actor(policy: TD3Policy) -> None:
+    class _Actor(type(policy.actor)):  # type: ignore[misc]
+        def forward(self, obs: th.Tensor) -> th.Tensor:
+            return super().forward(obs)
+
+    policy.actor.__class__ = _Actor
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        "tanh activation",
+        "extractor with weights",
+        "shared extractor",
+        "forward hook",
+        "global hook",
+        "parameter hook",
+        "frozen weight",
+        "anomaly detection",
+        "own actor forward",
+        "forward set on the critic",
+    ],
+)
+def test_the_update_goes_through_autograd_where_the_hand_written_one_does_not_apply(change: str) -> None:
+    kwargs: dict = {}
+    if change == "tanh activation":
+        kwargs["activation_fn"] = th.nn.Tanh
+    if change in ("extractor with weights", "shared extractor"):
+        kwargs["features_extractor_class"] = _LinearExtractor
+        kwargs["share_features_extractor"] = change == "shared extractor"
+    ours, data = _policy_and_data(**kwargs)
+    reference = copy.deepcopy(ours)
+    undo = []
+    if change == "forward hook":
+        undo.append(ours.critic.q_networks[1][0].register_forward_hook(lambda *_: None))
+    if change == "global hook":
+        undo.append(th.nn.modules.module.register_module_forward_hook(lambda *_: None))
+    if change == "parameter hook":
+        undo.append(ours.actor.mu[0].weight.register_hook(lambda grad: grad))
+    if change == "frozen weight":
+        ours.critic.q_networks[0][0].bias.requires_grad_(False)
+        reference.critic.q_networks[0][0].bias.requires_grad_(False)
+    if change == "own actor forward":
+        _subclassed_actor(ours)
+    if change == "forward set on the critic":
+        critic = ours.critic
+        critic.forward = lambda obs, actions: type(critic).forward(critic, obs, actions)  # type: ignore[method-assign]
+    anomaly = th.autograd.set_detect_anomaly(change == "anomaly detection")
+    try:
+        assert hand_written_networks(ours) is None
+        target_noise = (th.full((2,), 0.2), th.full((2,), 0.5))
+        for step in range(4):
+            for policy, autograd in ((ours, False), (reference, True)):
+                th.manual_seed(step)
+                td3_update(policy, data, 0.99, target_noise, step % 2 == 1, 0.005, autograd=autograd)
+        assert _same_policies(ours, reference)
+    finally:
+        anomaly.__exit__(None, None, None)
+        for handle in undo:
+            handle.remove()
 
 
 def test_polyak_update_is_sb3s_bit_for_bit() -> None:
