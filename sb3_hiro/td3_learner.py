@@ -240,7 +240,15 @@ class _Networks(NamedTuple):
     critics: list[MLPLayers]
     critic_targets: list[MLPLayers]
     all_modules: list[nn.Module]
-    parameters: list[th.Tensor]
+    #: each network's weights and biases, layer by layer (read from the layers at each update)
+    actor_parameters: list[th.Tensor]
+    critic_parameters: list[th.Tensor]
+    actor_target_parameters: list[th.Tensor]
+    critic_target_parameters: list[th.Tensor]
+
+
+def _layer_parameters(*networks: MLPLayers) -> list[th.Tensor]:
+    return [param for layers in networks for linear in layers.linears for param in (linear.weight, linear.bias)]
 
 
 #: per policy: the modules its networks were read from, and the networks (None: not by hand)
@@ -288,16 +296,11 @@ def _read_networks(policy: TD3Policy) -> _Networks | None:
         return None
     roots = (actor, critic, actor_target, critic_target)
     parameters = [param for root in roots for param in root.parameters()]
-    layer_parameters = {
-        id(param)
-        for layers in (actor_layers, actor_target_layers, *critics, *critic_targets)
-        for linear in layers.linears  # type: ignore[union-attr]
-        for param in (linear.weight, linear.bias)
-    }
+    layer_parameters = {id(param) for param in _layer_parameters(actor_layers, actor_target_layers, *critics, *critic_targets)}  # type: ignore[arg-type]
     if len(parameters) != len(layer_parameters) or any(id(param) not in layer_parameters for param in parameters):
         return None  # weights outside the networks' layers
     all_modules = [module for root in roots for module in root.modules()]
-    return _Networks(actor_layers, actor_target_layers, critics, critic_targets, all_modules, parameters)  # type: ignore[arg-type]
+    return _Networks(actor_layers, actor_target_layers, critics, critic_targets, all_modules, [], [], [], [])  # type: ignore[arg-type]
 
 
 def hand_written_networks(policy: TD3Policy) -> _Networks | None:
@@ -322,7 +325,13 @@ def hand_written_networks(policy: TD3Policy) -> _Networks | None:
             return None
         if "forward" in module.__dict__ or "q1_forward" in module.__dict__:  # a forward set on the instance
             return None
-    for param in networks.parameters:
+    networks = networks._replace(
+        actor_parameters=_layer_parameters(networks.actor),
+        critic_parameters=_layer_parameters(*networks.critics),
+        actor_target_parameters=_layer_parameters(networks.actor_target),
+        critic_target_parameters=_layer_parameters(*networks.critic_targets),
+    )
+    for param in (*networks.actor_parameters, *networks.critic_parameters):
         if not param.requires_grad or param._backward_hooks or getattr(param, "_post_accumulate_grad_hooks", None):
             return None
     return networks
@@ -389,8 +398,8 @@ def _td3_update_by_hand(
             clear_grads(actor.optimizer)
             mlp_backward(networks.actor, actor_inputs, actions, input_grad.narrow(1, features.shape[1], actions.shape[1]))
         adam_step(actor.optimizer)
-        polyak_update(critic.parameters(), policy.critic_target.parameters(), tau)
-        polyak_update(actor.parameters(), policy.actor_target.parameters(), tau)
+        polyak_update(networks.critic_parameters, networks.critic_target_parameters, tau)
+        polyak_update(networks.actor_parameters, networks.actor_target_parameters, tau)
         actor_loss_value = actor_loss.item()
     return loss.item(), actor_loss_value
 

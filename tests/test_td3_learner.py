@@ -243,6 +243,23 @@ def test_the_update_goes_through_autograd_where_the_hand_written_one_does_not_ap
             handle.remove()
 
 
+def test_the_hand_written_backward_reads_replaced_weights() -> None:
+    """A weight replaced by a new parameter after an update is the one the next update learns and tracks."""
+    ours, data = _policy_and_data()
+    target_noise = (th.full((2,), 0.2), th.full((2,), 0.5))
+    td3_update(ours, data, 0.99, target_noise, True, 0.005)
+    reference = copy.deepcopy(ours)
+    for policy in (ours, reference):
+        layer = policy.critic_target.q_networks[0][0]
+        layer.weight = th.nn.Parameter(layer.weight.detach() * 0.5)
+    assert hand_written_networks(ours) is not None
+    for step in range(3):
+        for policy, autograd in ((ours, False), (reference, True)):
+            th.manual_seed(step)
+            td3_update(policy, data, 0.99, target_noise, True, 0.005, autograd=autograd)
+    assert _same_policies(ours, reference)
+
+
 def test_polyak_update_is_sb3s_bit_for_bit() -> None:
     from sb3_hiro.td3_learner import polyak_update as foreach_polyak
 
