@@ -44,7 +44,7 @@ from stable_baselines3.common.noise import NormalActionNoise
 
 import sb3_hiro  # registers the envs
 import sb3_hiro.buffers
-from sb3_hiro import HIRO, candidate_log_probs, correction_candidates, off_policy_correction
+from sb3_hiro import HIRO, candidate_log_probs, correction_candidates, off_policy_correction, td3_learner
 from sb3_hiro.td3_learner import critic_weights_frozen
 
 #: the release's ant goal spec, for Gymnasium's Ant-v5 with x, y kept in the observation
@@ -265,28 +265,38 @@ def low_update_gflops(model: HIRO, repeats: int = 200) -> tuple[float, float, fl
 
 def actor_step_comparison(model: HIRO, repeats: int = 5, steps: int = 100) -> dict[str, float]:
     """
-    Milliseconds per low-level actor loss and backward pass: as ``td3_update`` does it (the critic's
-    weights frozen, so only the actions' gradients go through the critic) and as SB3's TD3 does it
-    (the critic's weight gradients computed too, then discarded); the best of ``repeats`` interleaved
-    blocks of ``steps`` on the same sampled batches.
+    Milliseconds per low-level actor loss and backward pass: as ``td3_update`` does it for SB3's
+    default networks (by hand, ``td3_learner.actor_loss_by_hand``: the gradient goes through the
+    critic to the actions only), as its autograd path does it (the critic's weights frozen, so only
+    the actions' gradients go through the critic) and as SB3's TD3 does it (the critic's weight
+    gradients computed too, then discarded); the best of ``repeats`` interleaved blocks of
+    ``steps`` on the same sampled batches.
     """
     policy = model.policy
     batches = [model.replay_buffer.sample(model.batch_size) for _ in range(8)]
-    modes = {
-        "critic frozen (sb3_hiro)": critic_weights_frozen,
-        "critic weight gradients too (SB3's TD3)": lambda _: contextlib.nullcontext(),
-    }
+    networks = td3_learner.hand_written_networks(policy)
+
+    def through_autograd(frozen: bool) -> Callable[[th.Tensor], None]:
+        def step(obs: th.Tensor) -> None:
+            with critic_weights_frozen(policy) if frozen else contextlib.nullcontext():
+                loss = -policy.critic.q1_forward(obs, policy.actor(obs)).mean()
+                policy.actor.optimizer.zero_grad(set_to_none=True)
+                policy.critic.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+
+        return step
+
+    modes: dict[str, Callable[[th.Tensor], Any]] = {}
+    if networks is not None:
+        modes["by hand (sb3_hiro)"] = lambda obs: td3_learner.actor_loss_by_hand(policy, networks, obs)
+    modes["critic frozen (sb3_hiro's autograd path)"] = through_autograd(frozen=True)
+    modes["critic weight gradients too (SB3's TD3)"] = through_autograd(frozen=False)
     best = dict.fromkeys(modes, float("inf"))
     for _ in range(repeats):
         for name, mode in modes.items():
             start = time.perf_counter()
             for i in range(steps):
-                obs = batches[i % len(batches)].observations
-                with mode(policy):
-                    loss = -policy.critic.q1_forward(obs, policy.actor(obs)).mean()
-                    policy.actor.optimizer.zero_grad(set_to_none=True)
-                    policy.critic.optimizer.zero_grad(set_to_none=True)
-                    loss.backward()
+                mode(batches[i % len(batches)].observations)
             best[name] = min(best[name], 1000 * (time.perf_counter() - start) / steps)
     policy.actor.optimizer.zero_grad(set_to_none=True)
     policy.critic.optimizer.zero_grad(set_to_none=True)

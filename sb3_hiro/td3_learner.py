@@ -344,6 +344,30 @@ def _global_module_hooks() -> bool:
     return any(getattr(module, name, None) for name in names)
 
 
+def actor_loss_by_hand(policy: TD3Policy, networks: _Networks, observations: th.Tensor | dict[str, th.Tensor]) -> th.Tensor:
+    """
+    The actor's loss ``-mean(Q1(s, mu(s)))`` and its gradient, set as the actor's weights' ``grad``
+    (back-propagated through the critic to its input actions only, with :func:`mlp_backward`).
+
+    :param networks: the policy's :func:`hand_written_networks`
+    :param observations: a batch of observations
+    :return: the loss
+    """
+    actor, critic = policy.actor, policy.critic
+    with th.no_grad():
+        actor_inputs, actions = mlp_forward(networks.actor, actor.extract_features(observations, actor.features_extractor))
+        features = critic.extract_features(observations, critic.features_extractor)
+        q_inputs, q_values = mlp_forward(networks.critics[0], th.cat([features, actions], dim=1))
+        actor_loss = -q_values.mean()
+        # the gradient of -mean(Q1) as autograd's: backward() starts from 1, negates, spreads the mean
+        grad = th.ones_like(actor_loss).neg().expand(q_values.shape) / q_values.numel()
+        input_grad = mlp_backward(networks.critics[0], q_inputs, q_values, grad, weight_grads=False, input_grad=True)
+        assert input_grad is not None
+        clear_grads(actor.optimizer)
+        mlp_backward(networks.actor, actor_inputs, actions, input_grad.narrow(1, features.shape[1], actions.shape[1]))
+    return actor_loss
+
+
 def _td3_update_by_hand(
     policy: TD3Policy,
     networks: _Networks,
@@ -384,19 +408,7 @@ def _td3_update_by_hand(
     adam_step(critic.optimizer)
     actor_loss_value = None
     if update_actor:
-        with th.no_grad():
-            # the actor's loss -Q1(s, mu(s)) and its gradient through the critic to the actor's weights
-            actor_inputs, actions = mlp_forward(
-                networks.actor, actor.extract_features(data.observations, actor.features_extractor)
-            )
-            features = critic.extract_features(data.observations, critic.features_extractor)
-            q_inputs, q_values = mlp_forward(networks.critics[0], th.cat([features, actions], dim=1))
-            actor_loss = -q_values.mean()
-            grad = one.neg().expand(q_values.shape) / q_values.numel()  # the gradient of -mean(Q1), as autograd's
-            input_grad = mlp_backward(networks.critics[0], q_inputs, q_values, grad, weight_grads=False, input_grad=True)
-            assert input_grad is not None
-            clear_grads(actor.optimizer)
-            mlp_backward(networks.actor, actor_inputs, actions, input_grad.narrow(1, features.shape[1], actions.shape[1]))
+        actor_loss = actor_loss_by_hand(policy, networks, data.observations)
         adam_step(actor.optimizer)
         polyak_update(networks.critic_parameters, networks.critic_target_parameters, tau)
         polyak_update(networks.actor_parameters, networks.actor_target_parameters, tau)
