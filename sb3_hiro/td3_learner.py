@@ -310,7 +310,8 @@ def hand_written_networks(policy: TD3Policy) -> _Networks | None:
     networks with ReLU (the actor's ending in tanh), features extractors without weights (SB3's
     flatten extractors) not shared between actor and critic, and nothing that autograd's path would
     run and this one would not: no module or parameter hooks, no forward set on an instance, every
-    weight trainable, anomaly detection off. None otherwise (the update then goes through autograd).
+    weight trainable and contiguous, anomaly detection off. None otherwise (the update then goes
+    through autograd).
     """
     modules = _policy_modules(policy)
     cached = _NETWORKS.get(policy)
@@ -333,6 +334,8 @@ def hand_written_networks(policy: TD3Policy) -> _Networks | None:
     )
     for param in (*networks.actor_parameters, *networks.critic_parameters):
         if not param.requires_grad or param._backward_hooks or getattr(param, "_post_accumulate_grad_hooks", None):
+            return None
+        if not param.is_contiguous():  # autograd's weight gradient takes another order for other layouts
             return None
     return networks
 

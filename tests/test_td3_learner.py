@@ -202,6 +202,7 @@ def _subclassed_actor(policy: TD3Policy) -> None:
         "anomaly detection",
         "own actor forward",
         "forward set on the critic",
+        "transposed weight",
     ],
 )
 def test_the_update_goes_through_autograd_where_the_hand_written_one_does_not_apply(change: str) -> None:
@@ -225,6 +226,10 @@ def test_the_update_goes_through_autograd_where_the_hand_written_one_does_not_ap
         reference.critic.q_networks[0][0].bias.requires_grad_(False)
     if change == "own actor forward":
         _subclassed_actor(ours)
+    if change == "transposed weight":
+        for policy in (ours, reference):
+            layer = policy.critic.q_networks[0][2]
+            layer.weight.data = layer.weight.data.t().contiguous().t()
     if change == "forward set on the critic":
         critic = ours.critic
         critic.forward = lambda obs, actions: type(critic).forward(critic, obs, actions)  # type: ignore[method-assign]
