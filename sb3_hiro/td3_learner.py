@@ -11,6 +11,7 @@ units of its actor. The policy itself stays SB3's: ``model.policy`` and ``model.
 
 from __future__ import annotations
 
+import threading
 import weakref
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
@@ -252,6 +253,7 @@ def _layer_parameters(*networks: MLPLayers) -> list[th.Tensor]:
 
 
 #: per policy: the modules its networks were read from, and the networks (None: not by hand)
+_NETWORKS_LOCK = threading.Lock()
 _NETWORKS: weakref.WeakKeyDictionary[TD3Policy, tuple[tuple[nn.Module, ...], _Networks | None]] = weakref.WeakKeyDictionary()
 
 
@@ -317,7 +319,8 @@ def hand_written_networks(policy: TD3Policy) -> _Networks | None:
     cached = _NETWORKS.get(policy)
     if cached is None or len(cached[0]) != len(modules) or any(a is not b for a, b in zip(cached[0], modules, strict=False)):
         cached = (modules, _read_networks(policy))
-        _NETWORKS[policy] = cached
+        with _NETWORKS_LOCK:  # both levels update, each on its own thread
+            _NETWORKS[policy] = cached
     networks = cached[1]
     if networks is None or th.is_anomaly_enabled() or _global_module_hooks():
         return None
