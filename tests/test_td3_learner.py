@@ -349,3 +349,10 @@ def test_hiro_levels_take_the_direct_adam_step() -> None:
     model = HIRO("MlpPolicy", "PointMaze-v0", buffer_size=100, high_buffer_size=100)
     for policy in (model.policy, model.high_policy):
         assert _fused_adam_direct(policy.critic.optimizer) and _fused_adam_direct(policy.actor.optimizer)
+
+
+def test_hiro_levels_take_the_hand_written_backward() -> None:
+    from sb3_hiro import HIRO
+
+    model = HIRO("MlpPolicy", "PointMaze-v0", buffer_size=100, high_buffer_size=100)
+    assert hand_written_networks(model.policy) is not None and hand_written_networks(model.high_policy) is not None
