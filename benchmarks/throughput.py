@@ -18,7 +18,9 @@ the process to one core with one torch thread (several seeds sharing a machine):
     python benchmarks/throughput.py --env AntMaze-v0 --steps 3000 --repeats 3 --one-core --out results/throughput_one_core
 
 ``--sequential-too`` also times HIRO on the release's sequential schedule (``overlap_high_level=False``) in
-each repeat: on one core the background thread has no core of its own.
+each repeat: on one core the background thread has no core of its own. Each HIRO timing also gives
+the mean time of a low-level update on the main thread (``hiro_low_update_ms``), which the
+background high-level job slows where it runs beside it.
 """
 
 from __future__ import annotations
@@ -84,6 +86,30 @@ def steps_per_second(model: TD3 | HIRO, warmup: int, steps: int) -> float:
     start = time.perf_counter()
     model.learn(steps, reset_num_timesteps=False)
     return steps / (time.perf_counter() - start)
+
+
+def hiro_steps_per_second(model: HIRO, warmup: int, steps: int) -> tuple[float, float]:
+    """
+    HIRO's env steps/s as :func:`steps_per_second`, and the milliseconds of each low-level update
+    during the timed steps (on the main thread, beside the background high-level job where it overlaps).
+    """
+    model.learn(warmup)
+    update, times = model.low_learner.update, []
+
+    def timed(*args: Any, **kwargs: Any) -> Any:
+        start = time.perf_counter()
+        try:
+            return update(*args, **kwargs)
+        finally:
+            times.append(time.perf_counter() - start)
+
+    model.low_learner.update = timed  # type: ignore[method-assign]
+    start = time.perf_counter()
+    try:
+        model.learn(steps, reset_num_timesteps=False)
+    finally:
+        del model.low_learner.update  # the instance attribute: the method again
+    return steps / (time.perf_counter() - start), 1000 * float(np.mean(times)) if times else float("nan")
 
 
 def make_td3(env_id: str, warmup: int, seed: int) -> TD3:
@@ -353,16 +379,28 @@ def main() -> None:
     for repeat in range(args.repeats):
         td3 = steps_per_second(make_td3(args.env, args.warmup, repeat), args.warmup, args.steps)
         model = make_hiro(args.env, args.warmup, repeat, correction_dtype=args.correction_dtype)
-        hiro = steps_per_second(model, args.warmup, args.steps)
-        row = {"repeat": repeat, "td3_steps_per_s": round(td3, 1), "hiro_steps_per_s": round(hiro, 1)}
-        line = f"repeat {repeat}: TD3 {td3:.1f} steps/s, HIRO {hiro:.1f} steps/s, ratio HIRO/TD3 {hiro / td3:.2f}"
+        hiro, update_ms = hiro_steps_per_second(model, args.warmup, args.steps)
+        row = {
+            "repeat": repeat,
+            "td3_steps_per_s": round(td3, 1),
+            "hiro_steps_per_s": round(hiro, 1),
+            "hiro_low_update_ms": round(update_ms, 3),
+        }
+        line = (
+            f"repeat {repeat}: TD3 {td3:.1f} steps/s, HIRO {hiro:.1f} steps/s, ratio HIRO/TD3 {hiro / td3:.2f} "
+            f"(its low-level update {update_ms:.2f} ms)"
+        )
         if args.sequential_too:
             sequential_model = make_hiro(
                 args.env, args.warmup, repeat, correction_dtype=args.correction_dtype, overlap_high_level=False
             )
-            sequential = steps_per_second(sequential_model, args.warmup, args.steps)
+            sequential, sequential_update_ms = hiro_steps_per_second(sequential_model, args.warmup, args.steps)
             row["hiro_sequential_steps_per_s"] = round(sequential, 1)
-            line += f"; HIRO sequential {sequential:.1f} steps/s, ratio {sequential / td3:.2f}"
+            row["hiro_sequential_low_update_ms"] = round(sequential_update_ms, 3)
+            line += (
+                f"; HIRO sequential {sequential:.1f} steps/s, ratio {sequential / td3:.2f} "
+                f"(its low-level update {sequential_update_ms:.2f} ms)"
+            )
         rows.append(row)
         print(line, flush=True)
     td3s, hiros = np.array([r["td3_steps_per_s"] for r in rows]), np.array([r["hiro_steps_per_s"] for r in rows])
