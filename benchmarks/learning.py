@@ -722,52 +722,44 @@ def main() -> None:
     if args.best_so_far and (args.plot_only or args.best_episodes == 0):
         parser.error("--best-so-far re-evaluates on --best-episodes episodes: give it a positive number, without --plot-only")
 
-    if args.best_so_far:
+    if args.best_so_far or not args.plot_only:
         jobs = [(algo, seed) for seed in args.seeds for algo in args.algos]
         with ProcessPoolExecutor(max_workers=args.workers) as pool:
-            futures = [
-                pool.submit(
-                    reevaluate_best,
-                    algo,
-                    args.env,
-                    seed,
-                    args.out,
-                    args.tag,
-                    args.best_episodes,
-                    tuple(args.gym_packages),
-                )
-                for algo, seed in jobs
-            ]
+            if args.best_so_far:
+                futures = [
+                    pool.submit(
+                        reevaluate_best, algo, args.env, seed, args.out, args.tag, args.best_episodes, tuple(args.gym_packages)
+                    )
+                    for algo, seed in jobs
+                ]
+            else:
+                futures = [
+                    pool.submit(
+                        run,
+                        algo,
+                        args.env,
+                        seed,
+                        args.steps,
+                        args.eval_freq,
+                        args.eval_episodes,
+                        args.out,
+                        overrides,
+                        args.tag,
+                        args.probe_trials,
+                        args.probe_fraction,
+                        args.checkpoint,
+                        args.resume,
+                        args.best_episodes,
+                        args.diagnose,
+                        tuple(args.diagnose_region) if args.diagnose_region else None,
+                        tuple(args.gym_packages),
+                    )
+                    for algo, seed in jobs
+                ]
             for future in futures:
-                future.result()
-    elif not args.plot_only:
-        jobs = [(algo, seed) for seed in args.seeds for algo in args.algos]
-        with ProcessPoolExecutor(max_workers=args.workers) as pool:
-            futures = [
-                pool.submit(
-                    run,
-                    algo,
-                    args.env,
-                    seed,
-                    args.steps,
-                    args.eval_freq,
-                    args.eval_episodes,
-                    args.out,
-                    overrides,
-                    args.tag,
-                    args.probe_trials,
-                    args.probe_fraction,
-                    args.checkpoint,
-                    args.resume,
-                    args.best_episodes,
-                    args.diagnose,
-                    tuple(args.diagnose_region) if args.diagnose_region else None,
-                    tuple(args.gym_packages),
-                )
-                for algo, seed in jobs
-            ]
-            for future in futures:
-                print("done:", future.result(), flush=True)
+                result = future.result()
+                if not args.best_so_far:
+                    print("done:", result, flush=True)
     curves = aggregate(args.out)
     if curves:
         plot(curves, args.out, f"{args.env}: mean ± standard error over seeds")

@@ -176,17 +176,7 @@ def td3_update_two_threads(
     """
     critic = policy.critic
 
-    def targets() -> th.Tensor:
-        with th.no_grad():
-            noise = th.randn(data.actions.shape, device=data.actions.device)
-            std, clip = target_noise
-            noise = th.maximum(th.minimum(noise * std, clip), -clip)
-            next_actions = (policy.actor_target(data.next_observations) + noise).clamp(-1, 1)
-            next_q = th.cat(policy.critic_target(data.next_observations, next_actions), dim=1)
-            next_q, _ = th.min(next_q, dim=1, keepdim=True)
-            return data.rewards + (1 - data.dones) * gamma * next_q
-
-    target_job = pool.submit(targets)
+    target_job = pool.submit(td3_learner.td3_target, policy, data, gamma, target_noise)
     with th.set_grad_enabled(not critic.share_features_extractor):  # as ContinuousCritic.forward
         features = critic.extract_features(data.observations, critic.features_extractor)
     critic_input = th.cat([features, data.actions], dim=1)

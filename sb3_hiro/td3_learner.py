@@ -422,6 +422,30 @@ def _td3_update_by_hand(
     return loss.item(), actor_loss_value
 
 
+def td3_target(
+    policy: TD3Policy,
+    data: ReplayBufferSamples,
+    gamma: float,
+    target_noise: tuple[th.Tensor, th.Tensor],
+    generator: th.Generator | None = None,
+) -> th.Tensor:
+    """
+    TD3's critic target through the policy's target networks: clipped double Q with target policy
+    smoothing, ``r + (1 - done) * gamma * min_i Q'_i(s', clip(mu'(s') + clip(eps)))``.
+
+    :param target_noise: std and clip of the smoothing noise, per action dim, in [-1, 1] units
+    :param generator: random generator of the noise (default: torch's global one)
+    """
+    with th.no_grad():
+        noise = th.randn(data.actions.shape, generator=generator, device=data.actions.device)
+        std, clip = target_noise
+        noise = th.maximum(th.minimum(noise * std, clip), -clip)
+        next_actions = (policy.actor_target(data.next_observations) + noise).clamp(-1, 1)
+        next_q = th.cat(policy.critic_target(data.next_observations, next_actions), dim=1)
+        next_q, _ = th.min(next_q, dim=1, keepdim=True)
+        return data.rewards + (1 - data.dones) * gamma * next_q
+
+
 def td3_update(
     policy: TD3Policy,
     data: ReplayBufferSamples,
@@ -458,14 +482,7 @@ def td3_update(
     networks = None if autograd else hand_written_networks(policy)
     if networks is not None:
         return _td3_update_by_hand(policy, networks, data, gamma, target_noise, update_actor, tau, critic_loss, generator)
-    with th.no_grad():
-        noise = th.randn(data.actions.shape, generator=generator, device=data.actions.device)
-        std, clip = target_noise
-        noise = th.maximum(th.minimum(noise * std, clip), -clip)
-        next_actions = (policy.actor_target(data.next_observations) + noise).clamp(-1, 1)
-        next_q = th.cat(policy.critic_target(data.next_observations, next_actions), dim=1)
-        next_q, _ = th.min(next_q, dim=1, keepdim=True)
-        target_q = data.rewards + (1 - data.dones) * gamma * next_q
+    target_q = td3_target(policy, data, gamma, target_noise, generator)
     current_q = policy.critic(data.observations, data.actions)
     loss_fn = CRITIC_LOSSES[critic_loss]
     loss = sum(loss_fn(q, target_q) for q in current_q)
