@@ -249,7 +249,8 @@ class _Networks(NamedTuple):
 
 
 def _layer_parameters(*networks: MLPLayers) -> list[th.Tensor]:
-    return [param for layers in networks for linear in layers.linears for param in (linear.weight, linear.bias)]
+    # a layer's ``_parameters`` (what ``linear.weight`` reads, without ``Module.__getattr__``'s lookup)
+    return [linear._parameters[name] for layers in networks for linear in layers.linears for name in ("weight", "bias")]  # type: ignore[misc]
 
 
 #: per policy: the modules its networks were read from, and the networks (None: not by hand)
@@ -257,21 +258,18 @@ _NETWORKS_LOCK = threading.Lock()
 _NETWORKS: weakref.WeakKeyDictionary[TD3Policy, tuple[tuple[nn.Module, ...], _Networks | None]] = weakref.WeakKeyDictionary()
 
 
-def _policy_modules(policy: TD3Policy) -> tuple[nn.Module, ...]:
-    actor, critic, actor_target, critic_target = policy.actor, policy.critic, policy.actor_target, policy.critic_target
-    return (
-        actor,
-        critic,
-        actor_target,
-        critic_target,
-        actor.mu,
-        actor_target.mu,
-        *critic.q_networks,
-        *critic_target.q_networks,
-    )
+def _policy_modules(policy: TD3Policy) -> list[nn.Module]:
+    """Every module of the policy's four networks, depth first (``Module.modules()``'s, by a cheaper walk)."""
+    modules: list[nn.Module] = []
+    stack: list[nn.Module] = [policy.critic_target, policy.actor_target, policy.critic, policy.actor]
+    while stack:
+        module = stack.pop()
+        modules.append(module)
+        stack.extend(child for child in reversed(module._modules.values()) if child is not None)
+    return modules
 
 
-def _read_networks(policy: TD3Policy) -> _Networks | None:
+def _read_networks(policy: TD3Policy, all_modules: list[nn.Module]) -> _Networks | None:
     actor, critic, actor_target, critic_target = policy.actor, policy.critic, policy.actor_target, policy.critic_target
     # SB3's own forward passes, which the hand-written path runs the ops of
     for module in (actor, actor_target):
@@ -301,7 +299,6 @@ def _read_networks(policy: TD3Policy) -> _Networks | None:
     layer_parameters = {id(param) for param in _layer_parameters(actor_layers, actor_target_layers, *critics, *critic_targets)}  # type: ignore[arg-type]
     if len(parameters) != len(layer_parameters) or any(id(param) not in layer_parameters for param in parameters):
         return None  # weights outside the networks' layers
-    all_modules = [module for root in roots for module in root.modules()]
     return _Networks(actor_layers, actor_target_layers, critics, critic_targets, all_modules, [], [], [], [])  # type: ignore[arg-type]
 
 
@@ -315,16 +312,16 @@ def hand_written_networks(policy: TD3Policy) -> _Networks | None:
     weight trainable and contiguous, anomaly detection off. None otherwise (the update then goes
     through autograd).
     """
-    modules = _policy_modules(policy)
+    modules = _policy_modules(policy)  # read again at each update: any module replaced since is seen
     cached = _NETWORKS.get(policy)
     if cached is None or len(cached[0]) != len(modules) or any(a is not b for a, b in zip(cached[0], modules, strict=False)):
-        cached = (modules, _read_networks(policy))
+        cached = (tuple(modules), _read_networks(policy, modules))
         with _NETWORKS_LOCK:  # both levels update, each on its own thread
             _NETWORKS[policy] = cached
     networks = cached[1]
     if networks is None or th.is_anomaly_enabled() or _global_module_hooks():
         return None
-    for module in networks.all_modules:
+    for module in modules:
         if module._forward_hooks or module._forward_pre_hooks or module._backward_hooks or module._backward_pre_hooks:
             return None
         if "forward" in module.__dict__ or "q1_forward" in module.__dict__:  # a forward set on the instance

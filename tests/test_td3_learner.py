@@ -11,7 +11,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor, FlattenExtractor
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.td3.policies import MultiInputPolicy, TD3Policy
@@ -258,6 +258,46 @@ def test_the_hand_written_backward_reads_replaced_weights() -> None:
         layer = policy.critic_target.q_networks[0][0]
         layer.weight = th.nn.Parameter(layer.weight.detach() * 0.5)
     assert hand_written_networks(ours) is not None
+    for step in range(3):
+        for policy, autograd in ((ours, False), (reference, True)):
+            th.manual_seed(step)
+            td3_update(policy, data, 0.99, target_noise, True, 0.005, autograd=autograd)
+    assert _same_policies(ours, reference)
+
+
+class _ScaledFlatten(FlattenExtractor):
+    """SB3's flatten extractor times a learnt scale: the same features' size, a weight of its own."""
+
+    def __init__(self, observation_space: gym.Space) -> None:
+        super().__init__(observation_space)
+        self.scale = th.nn.Parameter(th.ones(1))
+
+    def forward(self, observations: th.Tensor) -> th.Tensor:
+        return super().forward(observations) * self.scale
+
+
+@pytest.mark.parametrize("change", ["activation", "linear layer", "extractor with weights"])
+def test_the_hand_written_backward_sees_modules_replaced_after_an_update(change: str) -> None:
+    """A module replaced inside a network after an update (its container kept) is what the next update runs."""
+    ours, data = _policy_and_data()
+    target_noise = (th.full((2,), 0.2), th.full((2,), 0.5))
+    td3_update(ours, data, 0.99, target_noise, True, 0.005)
+    assert hand_written_networks(ours) is not None
+    reference = copy.deepcopy(ours)
+    for policy in (ours, reference):
+        if change == "activation":
+            policy.actor.mu[1] = th.nn.Tanh()
+        elif change == "linear layer":
+            old = policy.critic.q_networks[1][2]
+            new = th.nn.Linear(old.in_features, old.out_features)
+            new.load_state_dict(old.state_dict())
+            policy.critic.q_networks[1][2] = new
+            policy.critic.optimizer = th.optim.Adam(policy.critic.parameters(), lr=1e-3)
+        else:
+            policy.critic.features_extractor = _ScaledFlatten(policy.observation_space)
+            policy.critic_target.features_extractor = _ScaledFlatten(policy.observation_space)
+            policy.critic.optimizer = th.optim.Adam(policy.critic.parameters(), lr=1e-3)
+    assert (hand_written_networks(ours) is None) == (change != "linear layer")
     for step in range(3):
         for policy, autograd in ((ours, False), (reference, True)):
             th.manual_seed(step)
