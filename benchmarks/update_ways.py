@@ -278,6 +278,276 @@ def td3_update_compiled(
     return update
 
 
+#: the layers whose matmuls the bfloat16 way runs in bfloat16: both sides at least this wide
+WIDE = 128
+
+
+def _wide(linear: nn.Linear) -> bool:
+    return linear.in_features >= WIDE and linear.out_features >= WIDE
+
+
+def bf16_mlp_forward(layers: td3_learner.MLPLayers, x: th.Tensor) -> tuple[list[th.Tensor], th.Tensor]:
+    """``td3_learner.mlp_forward`` with each wide layer's matmul on bfloat16 copies of its operands (a float32 result)."""
+    inputs = []
+    for linear, activation in zip(layers.linears, layers.activations, strict=True):
+        inputs.append(x)
+        if _wide(linear):
+            x = th.mm(x.to(th.bfloat16), linear.weight.to(th.bfloat16).t()).float().add_(linear.bias)
+        else:
+            x = F.linear(x, linear.weight, linear.bias)
+        if activation == "relu":
+            x = th.relu(x)
+        elif activation == "tanh":
+            x = th.tanh(x)
+    return inputs, x
+
+
+def bf16_mlp_backward(
+    layers: td3_learner.MLPLayers,
+    inputs: list[th.Tensor],
+    output: th.Tensor,
+    grad: th.Tensor,
+    weight_grads: bool = True,
+    input_grad: bool = False,
+) -> th.Tensor | None:
+    """``td3_learner.mlp_backward`` with each wide layer's two matmuls (``g^T x``, ``g W``) on bfloat16 copies."""
+    n_layers = len(layers.linears)
+    for i in reversed(range(n_layers)):
+        linear, activation = layers.linears[i], layers.activations[i]
+        result = output if i == n_layers - 1 else inputs[i + 1]
+        if activation == "relu":
+            grad = th.ops.aten.threshold_backward(grad, result, 0)
+        elif activation == "tanh":
+            grad = th.ops.aten.tanh_backward(grad, result)
+        x, next_grad = inputs[i], None
+        if _wide(linear):
+            low = grad.to(th.bfloat16)
+            if i > 0 or input_grad:
+                next_grad = th.mm(low, linear.weight.to(th.bfloat16)).float()
+            if weight_grads:
+                linear.weight.grad = th.mm(low.t(), x.to(th.bfloat16)).float()
+                linear.bias.grad = grad.sum(0)
+        else:
+            if i > 0 or input_grad:
+                next_grad = grad.mm(linear.weight)
+            if weight_grads:
+                linear.weight.grad = grad.t().mm(x)
+                linear.bias.grad = grad.sum(0)
+        if next_grad is not None:
+            grad = next_grad
+    return grad if input_grad else None
+
+
+def _pure_forward(params: list[th.Tensor], activations: tuple, x: th.Tensor) -> tuple[list[th.Tensor], th.Tensor]:
+    """An MLP's forward pass on its weights and biases as tensors (``[w0, b0, w1, b1, ...]``), each layer's input kept."""
+    inputs = []
+    for k, activation in enumerate(activations):
+        inputs.append(x)
+        x = F.linear(x, params[2 * k], params[2 * k + 1])
+        if activation == "relu":
+            x = th.relu(x)
+        elif activation == "tanh":
+            x = th.tanh(x)
+    return inputs, x
+
+
+def _pure_backward(
+    params: list[th.Tensor],
+    activations: tuple,
+    inputs: list[th.Tensor],
+    output: th.Tensor,
+    grad: th.Tensor,
+    weight_grads: bool = True,
+    input_grad: bool = False,
+) -> tuple[list[th.Tensor], th.Tensor | None]:
+    """The backward pass of :func:`_pure_forward`: the weights' and biases' gradients, and the input's if asked."""
+    grads: list[th.Tensor] = []
+    for k in reversed(range(len(activations))):
+        result = output if k == len(activations) - 1 else inputs[k + 1]
+        if activations[k] == "relu":
+            grad = th.ops.aten.threshold_backward(grad, result, 0)
+        elif activations[k] == "tanh":
+            grad = th.ops.aten.tanh_backward(grad, result)
+        next_grad = grad.mm(params[2 * k]) if k > 0 or input_grad else None
+        if weight_grads:
+            grads = [grad.t().mm(inputs[k]), grad.sum(0), *grads]
+        if next_grad is not None:
+            grad = next_grad
+    return grads, (grad if input_grad else None)
+
+
+def td3_update_by_hand_compiled(
+    policy: Any,
+    gamma: float,
+    target_noise: tuple[th.Tensor, th.Tensor],
+    tau: float,
+    critic_loss: str,
+    compile: bool = True,
+) -> Callable[[ReplayBufferSamples, bool, th.Generator | None], float]:
+    """
+    ``td3_update``'s hand-written path as two pure functions of tensors, compiled by ``torch.compile``:
+    the critics' step (the target, both losses, their gradients) and the actor's (its loss and
+    gradients). The features, the noise, the Adam steps and the target updates stay eager. Inductor
+    fuses the element-wise ops and reorders sums, so the result is close to, not equal to,
+    ``td3_update``'s. ``compile=False`` runs the same functions eagerly (for a test).
+    """
+    networks = td3_learner.hand_written_networks(policy)
+    if networks is None:
+        raise ValueError("td3_update_by_hand_compiled needs SB3's default MLPs (td3_learner.hand_written_networks)")
+    actor, critic, actor_target, critic_target = policy.actor, policy.critic, policy.actor_target, policy.critic_target
+    actor_acts = tuple(networks.actor.activations)
+    critic_acts = [tuple(layers.activations) for layers in networks.critics]
+    per_critic = 2 * len(networks.critics[0].linears)
+    n_critics = len(networks.critics)
+    std, clip = target_noise
+    loss_fn, loss_backward = CRITIC_LOSSES[critic_loss], td3_learner.CRITIC_LOSS_BACKWARDS[critic_loss]
+
+    def critic_step(
+        features: th.Tensor,
+        actions: th.Tensor,
+        next_actor_features: th.Tensor,
+        next_critic_features: th.Tensor,
+        rewards: th.Tensor,
+        dones: th.Tensor,
+        noise: th.Tensor,
+        actor_target_params: list[th.Tensor],
+        critic_target_params: list[th.Tensor],
+        critic_params: list[th.Tensor],
+    ) -> tuple[th.Tensor, list[th.Tensor]]:
+        noise = th.maximum(th.minimum(noise * std, clip), -clip)
+        next_actions = (_pure_forward(actor_target_params, actor_acts, next_actor_features)[1] + noise).clamp(-1, 1)
+        next_input = th.cat([next_critic_features, next_actions], dim=1)
+        next_q = th.cat(
+            [
+                _pure_forward(critic_target_params[i * per_critic : (i + 1) * per_critic], critic_acts[i], next_input)[1]
+                for i in range(n_critics)
+            ],
+            dim=1,
+        )
+        target_q = rewards + (1 - dones) * gamma * th.min(next_q, dim=1, keepdim=True)[0]
+        x = th.cat([features, actions], dim=1)
+        runs = [
+            _pure_forward(critic_params[i * per_critic : (i + 1) * per_critic], critic_acts[i], x) for i in range(n_critics)
+        ]
+        loss = sum(loss_fn(values, target_q) for _, values in runs)
+        one = th.ones_like(loss)
+        grads: list[th.Tensor] = []
+        for i, (inputs, values) in enumerate(runs):
+            params = critic_params[i * per_critic : (i + 1) * per_critic]
+            grads += _pure_backward(params, critic_acts[i], inputs, values, loss_backward(one, values, target_q))[0]
+        return loss, grads
+
+    def actor_step(
+        actor_features: th.Tensor, critic_features: th.Tensor, actor_params: list[th.Tensor], critic_params: list[th.Tensor]
+    ) -> tuple[th.Tensor, list[th.Tensor]]:
+        actor_inputs, actions = _pure_forward(actor_params, actor_acts, actor_features)
+        q_params = critic_params[:per_critic]
+        q_inputs, q_values = _pure_forward(q_params, critic_acts[0], th.cat([critic_features, actions], dim=1))
+        grad = th.full_like(q_values, -1.0 / q_values.numel())
+        input_grad = _pure_backward(q_params, critic_acts[0], q_inputs, q_values, grad, weight_grads=False, input_grad=True)[1]
+        assert input_grad is not None
+        grads = _pure_backward(actor_params, actor_acts, actor_inputs, actions, input_grad[:, critic_features.shape[1] :])[0]
+        return -q_values.mean(), grads
+
+    critic_fn = th.compile(critic_step, dynamic=False) if compile else critic_step
+    actor_fn = th.compile(actor_step, dynamic=False) if compile else actor_step
+    actor_params, critic_params = networks.actor_parameters, networks.critic_parameters
+    actor_target_params, critic_target_params = networks.actor_target_parameters, networks.critic_target_parameters
+
+    def update(data: ReplayBufferSamples, update_actor: bool, generator: th.Generator | None = None) -> float:
+        noise = th.randn(data.actions.shape, generator=generator, device=data.actions.device)
+        with th.no_grad():
+            loss, grads = critic_fn(
+                critic.extract_features(data.observations, critic.features_extractor),
+                data.actions,
+                actor_target.extract_features(data.next_observations, actor_target.features_extractor),
+                critic_target.extract_features(data.next_observations, critic_target.features_extractor),
+                data.rewards,
+                data.dones,
+                noise,
+                actor_target_params,
+                critic_target_params,
+                critic_params,
+            )
+            for param, grad in zip(critic_params, grads, strict=True):
+                param.grad = grad
+        adam_step(critic.optimizer)
+        if update_actor:
+            with th.no_grad():
+                _, grads = actor_fn(
+                    actor.extract_features(data.observations, actor.features_extractor),
+                    critic.extract_features(data.observations, critic.features_extractor),
+                    actor_params,
+                    critic_params,
+                )
+                for param, grad in zip(actor_params, grads, strict=True):
+                    param.grad = grad
+            adam_step(actor.optimizer)
+            polyak_update(critic_params, critic_target_params, tau)
+            polyak_update(actor_params, actor_target_params, tau)
+        return loss.item()
+
+    return update
+
+
+def largest_difference(
+    policy: Any, update: Callable, other: Callable, batches: list[ReplayBufferSamples], delay: int
+) -> float:
+    """The largest difference of any parameter of two copies of ``policy`` after the same updates by ``update``, ``other``."""
+    import copy
+
+    copies = [copy.deepcopy(policy) for _ in range(2)]
+    for fn, policy_copy in zip((update, other), copies, strict=True):
+        th.manual_seed(1)
+        for i in range(2 * delay + 1):
+            fn(policy_copy, batches[i % len(batches)], (i + 1) % delay == 0)
+    pairs = zip(copies[0].state_dict().values(), copies[1].state_dict().values(), strict=True)
+    return max((a - b).abs().max().item() for a, b in pairs)
+
+
+def ways_that_change_the_arithmetic(
+    model: HIRO, batches: list[ReplayBufferSamples], sequential_update: Callable
+) -> dict[str, Callable[[int], None]]:
+    """
+    The bfloat16 and compiled ways of the hand-written update for ``model``'s low level, each after
+    a print of how far its parameters end from ``sequential_update``'s (``sb3_hiro``'s) on the batches.
+    """
+    policy, learner, delay = model.policy, model.low_learner, model.policy_delay
+
+    def bf16_update(policy_: Any, data: ReplayBufferSamples, update_actor: bool) -> tuple[float, float | None]:
+        plain = td3_learner.mlp_forward, td3_learner.mlp_backward
+        td3_learner.mlp_forward, td3_learner.mlp_backward = bf16_mlp_forward, bf16_mlp_backward
+        try:
+            return sequential_update(policy_, data, update_actor)
+        finally:
+            td3_learner.mlp_forward, td3_learner.mlp_backward = plain
+
+    difference = largest_difference(policy, sequential_update, bf16_update, batches, delay)
+    print(f"bfloat16 matmuls of wide layers: parameters within {difference:.1e} of sb3_hiro's after {2 * delay + 1} updates")
+
+    compiled: dict[Any, Callable] = {}
+
+    def compiled_update(policy_: Any, data: ReplayBufferSamples, update_actor: bool) -> float:
+        if policy_ not in compiled:
+            compiled[policy_] = td3_update_by_hand_compiled(
+                policy_, model.gamma, learner.target_noise, learner.tau, learner.critic_loss
+            )
+        return compiled[policy_](data, update_actor)
+
+    start = time.perf_counter()
+    difference = largest_difference(policy, sequential_update, compiled_update, batches, delay)
+    print(
+        f"the by-hand update compiled: parameters within {difference:.1e} of sb3_hiro's after {2 * delay + 1} updates; "
+        f"{time.perf_counter() - start:.1f} s with compiling"
+    )
+    return {
+        "update by hand, bfloat16 matmuls of wide layers": lambda i: bf16_update(
+            policy, batches[i % len(batches)], (i + 1) % delay == 0
+        ),
+        "update by hand, torch.compile": lambda i: compiled_update(policy, batches[i % len(batches)], (i + 1) % delay == 0),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="AntMaze-v0", help="env ID")
@@ -377,6 +647,7 @@ def main() -> None:
         "update, twin critics batched": batched,
         "update, torch.compile": compiled,
         "update, two threads": two_threads,
+        **ways_that_change_the_arithmetic(model, batches, sequential_update),
     }
 
     rows = []

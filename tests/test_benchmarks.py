@@ -381,3 +381,55 @@ def test_update_ways_batched_twin_critics_and_matmul_count() -> None:
     flops = sum(ways.matmul_flops(func, shapes) for func, shapes in recorder.calls)
     assert flops == 2 * 2 * 100 * (10 * 64 + 64 * 64 + 64 * 1)
     assert ways.replay_matmuls(recorder.calls, repeats=1) > 0
+
+
+def test_update_ways_bfloat16_and_compiled_by_hand() -> None:
+    """
+    ``benchmarks/update_ways.py``'s two ways that change the arithmetic: the by-hand update's pure
+    functions (run eagerly here, as ``torch.compile`` would trace them) and the bfloat16 matmuls of
+    the wide layers stay close to sb3_hiro's update, and the check measures the difference.
+    """
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    spec = importlib.util.spec_from_file_location("update_ways", ROOT / "benchmarks" / "update_ways.py")
+    assert spec is not None and spec.loader is not None
+    ways = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ways)
+    from stable_baselines3.common.type_aliases import ReplayBufferSamples
+    from stable_baselines3.td3.policies import TD3Policy
+
+    from sb3_hiro import td3_learner
+
+    th.manual_seed(0)
+    obs_space = gym.spaces.Box(-np.inf, np.inf, (7,), np.float32)
+    policy = TD3Policy(obs_space, gym.spaces.Box(-1, 1, (3,), np.float32), lambda _: 1e-3, net_arch=[160, 160])
+    batches = [
+        ReplayBufferSamples(th.randn(100, 7), th.rand(100, 3) * 2 - 1, th.randn(100, 7), th.zeros(100, 1), th.randn(100, 1))
+        for _ in range(2)
+    ]
+    noise = (th.full((3,), 0.2), th.full((3,), 0.5))
+
+    def sb3_hiros(p: TD3Policy, data: ReplayBufferSamples, actor: bool) -> tuple[float, float | None]:
+        return td3_learner.td3_update(p, data, 0.99, noise, actor, 0.005)
+
+    updates: dict[TD3Policy, object] = {}
+
+    def pure(p: TD3Policy, data: ReplayBufferSamples, actor: bool) -> float:
+        if p not in updates:
+            updates[p] = ways.td3_update_by_hand_compiled(p, 0.99, noise, 0.005, "huber", compile=False)
+        return updates[p](data, actor)  # type: ignore[operator]
+
+    assert ways.largest_difference(policy, sb3_hiros, pure, batches, delay=2) < 1e-6
+
+    def bf16(p: TD3Policy, data: ReplayBufferSamples, actor: bool) -> tuple[float, float | None]:
+        plain = td3_learner.mlp_forward, td3_learner.mlp_backward
+        td3_learner.mlp_forward, td3_learner.mlp_backward = ways.bf16_mlp_forward, ways.bf16_mlp_backward
+        try:
+            return sb3_hiros(p, data, actor)
+        finally:
+            td3_learner.mlp_forward, td3_learner.mlp_backward = plain
+
+    difference = ways.largest_difference(policy, sb3_hiros, bf16, batches, delay=2)
+    assert 0 < difference < 1e-2  # the 160-wide hidden layer's matmuls ran in bfloat16, the rest in float32
+    with pytest.raises(ValueError, match="default MLPs"):
+        policy.actor.mu[1] = th.nn.Tanh()
+        ways.td3_update_by_hand_compiled(policy, 0.99, noise, 0.005, "huber")
