@@ -240,7 +240,6 @@ class _Networks(NamedTuple):
     actor_target: MLPLayers
     critics: list[MLPLayers]
     critic_targets: list[MLPLayers]
-    all_modules: list[nn.Module]
     #: each network's weights and biases, layer by layer (read from the layers at each update)
     actor_parameters: list[th.Tensor]
     critic_parameters: list[th.Tensor]
@@ -269,7 +268,7 @@ def _policy_modules(policy: TD3Policy) -> list[nn.Module]:
     return modules
 
 
-def _read_networks(policy: TD3Policy, all_modules: list[nn.Module]) -> _Networks | None:
+def _read_networks(policy: TD3Policy) -> _Networks | None:
     actor, critic, actor_target, critic_target = policy.actor, policy.critic, policy.actor_target, policy.critic_target
     # SB3's own forward passes, which the hand-written path runs the ops of
     for module in (actor, actor_target):
@@ -299,7 +298,7 @@ def _read_networks(policy: TD3Policy, all_modules: list[nn.Module]) -> _Networks
     layer_parameters = {id(param) for param in _layer_parameters(actor_layers, actor_target_layers, *critics, *critic_targets)}  # type: ignore[arg-type]
     if len(parameters) != len(layer_parameters) or any(id(param) not in layer_parameters for param in parameters):
         return None  # weights outside the networks' layers
-    return _Networks(actor_layers, actor_target_layers, critics, critic_targets, all_modules, [], [], [], [])  # type: ignore[arg-type]
+    return _Networks(actor_layers, actor_target_layers, critics, critic_targets, [], [], [], [])  # type: ignore[arg-type]
 
 
 def hand_written_networks(policy: TD3Policy) -> _Networks | None:
@@ -315,7 +314,7 @@ def hand_written_networks(policy: TD3Policy) -> _Networks | None:
     modules = _policy_modules(policy)  # read again at each update: any module replaced since is seen
     cached = _NETWORKS.get(policy)
     if cached is None or len(cached[0]) != len(modules) or any(a is not b for a, b in zip(cached[0], modules, strict=False)):
-        cached = (tuple(modules), _read_networks(policy, modules))
+        cached = (tuple(modules), _read_networks(policy))
         with _NETWORKS_LOCK:  # both levels update, each on its own thread
             _NETWORKS[policy] = cached
     networks = cached[1]
