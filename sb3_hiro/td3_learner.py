@@ -309,7 +309,8 @@ def hand_written_networks(policy: TD3Policy) -> _Networks | None:
     flatten extractors) not shared between actor and critic, and nothing that autograd's path would
     run and this one would not: no module or parameter hooks, no forward set on an instance, every
     weight trainable and contiguous, anomaly detection off. None otherwise (the update then goes
-    through autograd).
+    through autograd). The policy's modules are walked at every call, so one replaced inside a
+    network since the last update is seen.
     """
     modules = _policy_modules(policy)  # read again at each update: any module replaced since is seen
     cached = _NETWORKS.get(policy)
