@@ -282,68 +282,26 @@ def td3_update_compiled(
 WIDE = 128
 
 
-def _wide(linear: nn.Linear) -> bool:
-    return linear.in_features >= WIDE and linear.out_features >= WIDE
+def _low(weight: th.Tensor, bfloat16: bool) -> bool:
+    """Whether a layer of this weight runs its matmuls on bfloat16 copies (``bfloat16`` asked, both sides wide)."""
+    return bfloat16 and min(weight.shape) >= WIDE
 
 
-def bf16_mlp_forward(layers: td3_learner.MLPLayers, x: th.Tensor) -> tuple[list[th.Tensor], th.Tensor]:
-    """``td3_learner.mlp_forward`` with each wide layer's matmul on bfloat16 copies of its operands (a float32 result)."""
-    inputs = []
-    for linear, activation in zip(layers.linears, layers.activations, strict=True):
-        inputs.append(x)
-        if _wide(linear):
-            x = th.mm(x.to(th.bfloat16), linear.weight.to(th.bfloat16).t()).float().add_(linear.bias)
-        else:
-            x = F.linear(x, linear.weight, linear.bias)
-        if activation == "relu":
-            x = th.relu(x)
-        elif activation == "tanh":
-            x = th.tanh(x)
-    return inputs, x
-
-
-def bf16_mlp_backward(
-    layers: td3_learner.MLPLayers,
-    inputs: list[th.Tensor],
-    output: th.Tensor,
-    grad: th.Tensor,
-    weight_grads: bool = True,
-    input_grad: bool = False,
-) -> th.Tensor | None:
-    """``td3_learner.mlp_backward`` with each wide layer's two matmuls (``g^T x``, ``g W``) on bfloat16 copies."""
-    n_layers = len(layers.linears)
-    for i in reversed(range(n_layers)):
-        linear, activation = layers.linears[i], layers.activations[i]
-        result = output if i == n_layers - 1 else inputs[i + 1]
-        if activation == "relu":
-            grad = th.ops.aten.threshold_backward(grad, result, 0)
-        elif activation == "tanh":
-            grad = th.ops.aten.tanh_backward(grad, result)
-        x, next_grad = inputs[i], None
-        if _wide(linear):
-            low = grad.to(th.bfloat16)
-            if i > 0 or input_grad:
-                next_grad = th.mm(low, linear.weight.to(th.bfloat16)).float()
-            if weight_grads:
-                linear.weight.grad = th.mm(low.t(), x.to(th.bfloat16)).float()
-                linear.bias.grad = grad.sum(0)
-        else:
-            if i > 0 or input_grad:
-                next_grad = grad.mm(linear.weight)
-            if weight_grads:
-                linear.weight.grad = grad.t().mm(x)
-                linear.bias.grad = grad.sum(0)
-        if next_grad is not None:
-            grad = next_grad
-    return grad if input_grad else None
-
-
-def _pure_forward(params: list[th.Tensor], activations: tuple, x: th.Tensor) -> tuple[list[th.Tensor], th.Tensor]:
-    """An MLP's forward pass on its weights and biases as tensors (``[w0, b0, w1, b1, ...]``), each layer's input kept."""
+def _pure_forward(
+    params: list[th.Tensor], activations: tuple, x: th.Tensor, bfloat16: bool = False
+) -> tuple[list[th.Tensor], th.Tensor]:
+    """
+    An MLP's forward pass on its weights and biases as tensors (``[w0, b0, w1, b1, ...]``), each
+    layer's input kept; with ``bfloat16``, each wide layer's matmul on bfloat16 copies (a float32 result).
+    """
     inputs = []
     for k, activation in enumerate(activations):
         inputs.append(x)
-        x = F.linear(x, params[2 * k], params[2 * k + 1])
+        weight, bias = params[2 * k], params[2 * k + 1]
+        if _low(weight, bfloat16):
+            x = th.mm(x.to(th.bfloat16), weight.to(th.bfloat16).t()).float().add_(bias)
+        else:
+            x = F.linear(x, weight, bias)
         if activation == "relu":
             x = th.relu(x)
         elif activation == "tanh":
@@ -359,8 +317,12 @@ def _pure_backward(
     grad: th.Tensor,
     weight_grads: bool = True,
     input_grad: bool = False,
+    bfloat16: bool = False,
 ) -> tuple[list[th.Tensor], th.Tensor | None]:
-    """The backward pass of :func:`_pure_forward`: the weights' and biases' gradients, and the input's if asked."""
+    """
+    The backward pass of :func:`_pure_forward`: the weights' and biases' gradients, and the input's
+    if asked; with ``bfloat16``, each wide layer's two matmuls (``g^T x``, ``g W``) on bfloat16 copies.
+    """
     grads: list[th.Tensor] = []
     for k in reversed(range(len(activations))):
         result = output if k == len(activations) - 1 else inputs[k + 1]
@@ -368,12 +330,44 @@ def _pure_backward(
             grad = th.ops.aten.threshold_backward(grad, result, 0)
         elif activations[k] == "tanh":
             grad = th.ops.aten.tanh_backward(grad, result)
-        next_grad = grad.mm(params[2 * k]) if k > 0 or input_grad else None
+        weight, x = params[2 * k], inputs[k]
+        low = _low(weight, bfloat16)
+        g = grad.to(th.bfloat16) if low else grad
+        next_grad = None
+        if k > 0 or input_grad:
+            next_grad = th.mm(g, weight.to(th.bfloat16)).float() if low else grad.mm(weight)
         if weight_grads:
-            grads = [grad.t().mm(inputs[k]), grad.sum(0), *grads]
+            weight_grad = th.mm(g.t(), x.to(th.bfloat16)).float() if low else grad.t().mm(x)
+            grads = [weight_grad, grad.sum(0), *grads]
         if next_grad is not None:
             grad = next_grad
     return grads, (grad if input_grad else None)
+
+
+def _layer_params(layers: td3_learner.MLPLayers) -> list[th.Tensor]:
+    return [param for linear in layers.linears for param in (linear.weight, linear.bias)]
+
+
+def bf16_mlp_forward(layers: td3_learner.MLPLayers, x: th.Tensor) -> tuple[list[th.Tensor], th.Tensor]:
+    """``td3_learner.mlp_forward`` with each wide layer's matmul on bfloat16 copies of its operands (a float32 result)."""
+    return _pure_forward(_layer_params(layers), tuple(layers.activations), x, bfloat16=True)
+
+
+def bf16_mlp_backward(
+    layers: td3_learner.MLPLayers,
+    inputs: list[th.Tensor],
+    output: th.Tensor,
+    grad: th.Tensor,
+    weight_grads: bool = True,
+    input_grad: bool = False,
+) -> th.Tensor | None:
+    """``td3_learner.mlp_backward`` with each wide layer's two matmuls (``g^T x``, ``g W``) on bfloat16 copies."""
+    params = _layer_params(layers)
+    grads, result = _pure_backward(params, tuple(layers.activations), inputs, output, grad, weight_grads, input_grad, True)
+    if weight_grads:
+        for param, param_grad in zip(params, grads, strict=True):
+            param.grad = param_grad
+    return result
 
 
 def td3_update_by_hand_compiled(
