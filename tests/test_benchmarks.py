@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -330,24 +331,37 @@ def test_run_scripts_refuse_an_unknown_choice(script: str, args: list[str], env:
     assert message in result.stderr
 
 
-def test_update_ways_batched_twin_critics_and_matmul_count() -> None:
-    """``benchmarks/update_ways.py``: the batched twin critics are SB3's bit for bit; the recorder counts 2 m k n."""
+@pytest.fixture(scope="module")
+def ways() -> ModuleType:
+    """benchmarks/update_ways.py, loaded as a module (it imports throughput.py from its folder)."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
     spec = importlib.util.spec_from_file_location("update_ways", ROOT / "benchmarks" / "update_ways.py")
     assert spec is not None and spec.loader is not None
-    ways = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(ways)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _update_ways_policy_and_batches(width: int) -> tuple[Any, list[Any]]:
+    """A small TD3 policy (7 observation dims, 3 action dims, two hidden layers of ``width``) and two batches of 100."""
     from stable_baselines3.common.type_aliases import ReplayBufferSamples
     from stable_baselines3.td3.policies import TD3Policy
-    from torch.nn import functional as F
 
     th.manual_seed(0)
     obs_space = gym.spaces.Box(-np.inf, np.inf, (7,), np.float32)
-    policy = TD3Policy(obs_space, gym.spaces.Box(-1, 1, (3,), np.float32), lambda _: 1e-3, net_arch=[64, 64])
+    policy = TD3Policy(obs_space, gym.spaces.Box(-1, 1, (3,), np.float32), lambda _: 1e-3, net_arch=[width, width])
     batches = [
         ReplayBufferSamples(th.randn(100, 7), th.rand(100, 3) * 2 - 1, th.randn(100, 7), th.zeros(100, 1), th.randn(100, 1))
         for _ in range(2)
     ]
+    return policy, batches
+
+
+def test_update_ways_batched_twin_critics_and_matmul_count(ways: ModuleType) -> None:
+    """``benchmarks/update_ways.py``: the batched twin critics are SB3's bit for bit; the recorder counts 2 m k n."""
+    from torch.nn import functional as F
+
+    policy, batches = _update_ways_policy_and_batches(64)
     before = {key: value.clone() for key, value in policy.state_dict().items()}
     forward = ways.batched_twin_forward(policy.critic)
     assert all(th.equal(value, before[key]) for key, value in policy.state_dict().items())  # only the storage moved
@@ -383,29 +397,18 @@ def test_update_ways_batched_twin_critics_and_matmul_count() -> None:
     assert ways.replay_matmuls(recorder.calls, repeats=1) > 0
 
 
-def test_update_ways_bfloat16_and_compiled_by_hand() -> None:
+def test_update_ways_bfloat16_and_compiled_by_hand(ways: ModuleType) -> None:
     """
     ``benchmarks/update_ways.py``'s two ways that change the arithmetic: the by-hand update's pure
     functions (run eagerly here, as ``torch.compile`` would trace them) and the bfloat16 matmuls of
     the wide layers stay close to sb3_hiro's update, and the check measures the difference.
     """
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    spec = importlib.util.spec_from_file_location("update_ways", ROOT / "benchmarks" / "update_ways.py")
-    assert spec is not None and spec.loader is not None
-    ways = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(ways)
     from stable_baselines3.common.type_aliases import ReplayBufferSamples
     from stable_baselines3.td3.policies import TD3Policy
 
     from sb3_hiro import td3_learner
 
-    th.manual_seed(0)
-    obs_space = gym.spaces.Box(-np.inf, np.inf, (7,), np.float32)
-    policy = TD3Policy(obs_space, gym.spaces.Box(-1, 1, (3,), np.float32), lambda _: 1e-3, net_arch=[160, 160])
-    batches = [
-        ReplayBufferSamples(th.randn(100, 7), th.rand(100, 3) * 2 - 1, th.randn(100, 7), th.zeros(100, 1), th.randn(100, 1))
-        for _ in range(2)
-    ]
+    policy, batches = _update_ways_policy_and_batches(160)
     noise = (th.full((3,), 0.2), th.full((3,), 0.5))
 
     def sb3_hiros(p: TD3Policy, data: ReplayBufferSamples, actor: bool) -> tuple[float, float | None]:
