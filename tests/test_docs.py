@@ -1,11 +1,13 @@
 """
 Every shell command in README.md and docs/*.md runs, as written, with only its sizes made tiny.
 
-Each fenced ``bash`` block's commands run in order (a training command before the enjoy that
-loads its model) in a scratch folder that links the repository's ``benchmarks/`` and
-``hyperparams/``. :func:`tiny` shrinks step counts, evaluations, trials and seeds; nothing
-else of a command changes. The only commands not run are those listed in :data:`NOT_RUN`, each
-with the reason.
+A doc's commands run in order (a training command before the enjoy that loads its model) in a
+scratch folder that links the repository's ``benchmarks/`` and ``hyperparams/``. Commands that
+share no ``results/<folder>`` share no files, so :func:`command_groups` splits a doc into such
+groups, each a test of its own in its own scratch folder, which the test command's workers run
+side by side; a group keeps its commands' order. :func:`tiny` shrinks step counts, evaluations,
+trials and seeds; nothing else of a command changes. The only commands not run are those listed
+in :data:`NOT_RUN`, each with the reason.
 """
 
 from __future__ import annotations
@@ -128,17 +130,83 @@ def test_tiny_shrinks_sizes_only() -> None:
     assert tiny(setup + train + " -n 20000") == f"{train} -n 300 -params {TINY_HYPERPARAMS}"
 
 
-@pytest.mark.parametrize("doc", DOCS)
-def test_every_documented_command_runs(doc: str, tmp_path: Path) -> None:
-    commands = shell_commands((ROOT / doc).read_text())
+def results_folders(command: str) -> list[str]:
+    """The ``results/<folder>`` names a command reads or writes (the first path component only)."""
+    return sorted(set(re.findall(r"(?<![\w/])results/([\w.-]+)", command)))
+
+
+def command_groups(commands: list[str]) -> list[list[str]]:
+    """The commands in groups that name no ``results/`` folder in common, each in the doc's order.
+
+    Two commands are in one group when they name a common ``results/<folder>``, directly or through
+    other commands (a ``cp`` of two folders' CSVs joins both). The commands that name no ``results/``
+    folder (the zoo's, which share ``logs/``; those writing a script's default folder) make one group.
+    """
+    parent: dict[str, str] = {}
+
+    def root(name: str) -> str:
+        while parent.setdefault(name, name) != name:
+            name = parent[name]
+        return name
+
+    for command in commands:
+        folders = results_folders(command)
+        for folder in folders:
+            parent[root(folder)] = root(folders[0])
+    groups: dict[str, list[str]] = {}
+    for command in commands:
+        folders = results_folders(command)
+        groups.setdefault(root(folders[0]) if folders else "", []).append(command)
+    return list(groups.values())
+
+
+def _doc_groups() -> list:
+    """A ``(doc, group)`` parameter for each doc's command groups, named by the doc and the group's folder."""
+    params = []
+    for doc in DOCS:
+        commands = [c for c in shell_commands((ROOT / doc).read_text()) if not any(p in c for p in NOT_RUN)]
+        groups = command_groups(commands) or [[]]
+        for group in groups:
+            folders = results_folders(" ".join(group))
+            name = f"{doc}:results/{folders[0]}" if folders else doc
+            params.append(pytest.param(doc, group, id=name))
+    return params
+
+
+def test_command_groups_join_commands_through_shared_folders() -> None:
+    commands = [
+        "python benchmarks/learning.py --out results/a",
+        "python -m sb3_hiro.train --algo hiro --env PointMaze-v0",
+        "python benchmarks/learning.py --out results/b",
+        "cp results/a/runs/*.csv results/b/runs/*.csv results/c/runs/",
+        "python benchmarks/learning.py --out results/d",
+        "python -m sb3_hiro.enjoy --algo hiro --env PointMaze-v0 -f logs/",
+        "python benchmarks/learning.py --plot-only --out results/c",
+    ]
+    assert command_groups(commands) == [
+        [commands[0], commands[2], commands[3], commands[6]],
+        [commands[1], commands[5]],
+        [commands[4]],
+    ]
+    assert results_folders("probe --model results/x/models/m.zip --out results/x_y") == ["x", "x_y"]
+    assert results_folders("python benchmarks/update_ways.py --env AntMaze-v0") == []
+
+
+def test_every_documented_command_is_in_one_group() -> None:
+    for doc in DOCS:
+        commands = [c for c in shell_commands((ROOT / doc).read_text()) if not any(p in c for p in NOT_RUN)]
+        grouped = [c for d, group in (p.values for p in _doc_groups()) if d == doc for c in group]
+        assert sorted(grouped) == sorted(commands), doc
+
+
+@pytest.mark.parametrize(("doc", "commands"), _doc_groups())
+def test_every_documented_command_runs(doc: str, commands: list[str], tmp_path: Path) -> None:
     for name in ("benchmarks", "hyperparams"):
         (tmp_path / name).symlink_to(ROOT / name)
     shutil.copyfile(ROOT / "sb3_hiro" / "hyperparams" / "hiro.yml", tmp_path / "my_hiro.yml")  # "your own file"
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     ran = 0
     for command in commands:
-        if any(pattern in command for pattern in NOT_RUN):
-            continue
         small = tiny(command)
         if not small:
             continue  # an install step only
