@@ -160,11 +160,16 @@ def command_groups(commands: list[str]) -> list[list[str]]:
     return list(groups.values())
 
 
+def runnable_commands(doc: str) -> list[str]:
+    """The doc's shell commands, less those of :data:`NOT_RUN`."""
+    return [c for c in shell_commands((ROOT / doc).read_text()) if not any(p in c for p in NOT_RUN)]
+
+
 def _doc_groups() -> list:
     """A ``(doc, group)`` parameter for each doc's command groups, named by the doc and the group's folder."""
     params = []
     for doc in DOCS:
-        commands = [c for c in shell_commands((ROOT / doc).read_text()) if not any(p in c for p in NOT_RUN)]
+        commands = runnable_commands(doc)
         groups = command_groups(commands) or [[]]
         for group in groups:
             folders = results_folders(" ".join(group))
@@ -194,7 +199,7 @@ def test_command_groups_join_commands_through_shared_folders() -> None:
 
 def test_every_documented_command_is_in_one_group() -> None:
     for doc in DOCS:
-        commands = [c for c in shell_commands((ROOT / doc).read_text()) if not any(p in c for p in NOT_RUN)]
+        commands = runnable_commands(doc)
         grouped = [c for d, group in (p.values for p in _doc_groups()) if d == doc for c in group]
         assert sorted(grouped) == sorted(commands), doc
 
