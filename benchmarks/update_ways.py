@@ -363,7 +363,9 @@ def bf16_mlp_backward(
 ) -> th.Tensor | None:
     """``td3_learner.mlp_backward`` with each wide layer's two matmuls (``g^T x``, ``g W``) on bfloat16 copies."""
     params = _layer_params(layers)
-    grads, result = _pure_backward(params, tuple(layers.activations), inputs, output, grad, weight_grads, input_grad, True)
+    grads, result = _pure_backward(
+        params, tuple(layers.activations), inputs, output, grad, weight_grads, input_grad, bfloat16=True
+    )
     if weight_grads:
         for param, param_grad in zip(params, grads, strict=True):
             param.grad = param_grad
