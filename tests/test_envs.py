@@ -323,6 +323,34 @@ def test_construction_is_fast() -> None:
         assert time.perf_counter() - start < 1.0
 
 
+def test_processes_that_exit_without_cleanup_leave_no_temp_folders(tmp_path) -> None:
+    # SubprocVecEnv workers end with os._exit and runs are stopped by signals: neither runs atexit, so the
+    # MJCF files live in one folder per user, shared by every process, and not in a new folder per process.
+    import subprocess
+
+    code = "import os, gymnasium as gym, sb3_hiro_envs; gym.make('{}').reset(seed=0); os._exit(0)"
+    for env_id in ("PointMaze-v0", "PointMaze-v0", "AntGather-v0"):
+        subprocess.run([sys.executable, "-c", code.format(env_id)], check=True, env={**os.environ, "TMPDIR": str(tmp_path)})
+    (folder,) = tmp_path.iterdir()
+    assert folder.name == f"sb3_hiro_envs-{os.getuid()}"
+    assert oct(folder.stat().st_mode & 0o777) == oct(0o700)
+    assert len(list(folder.glob("*.xml"))) == 2
+    assert not list(folder.glob("*.tmp"))
+
+
+def test_a_shared_folder_others_may_write_to_is_not_used(tmp_path, monkeypatch) -> None:
+    from sb3_hiro_envs import core
+
+    monkeypatch.setattr("tempfile.tempdir", str(tmp_path))
+    shared = tmp_path / f"sb3_hiro_envs-{os.getuid()}"
+    assert core._shared_xml_dir() == str(shared)
+    shared.chmod(0o777)
+    assert core._shared_xml_dir() is None
+    shared.rmdir()
+    shared.symlink_to(tmp_path)
+    assert core._shared_xml_dir() is None
+
+
 def _gl_works() -> bool:
     try:
         env = MazeEnv("point", "maze", render_mode="rgb_array", width=32, height=32)
