@@ -243,3 +243,56 @@ def test_committed_results_are_not_ignored() -> None:
     probe = "docs/results/experiment/runs/hiro_seed0.csv"
     ignored = subprocess.run(["git", "check-ignore", "-q", "--no-index", probe], cwd=ROOT)
     assert ignored.returncode == 1, f"{probe} is ignored by .gitignore"
+
+
+def python_examples(text: str) -> list[str]:
+    """The code of a markdown text's ``python`` fences."""
+    return re.findall(r"```python\n(.*?)```", text, flags=re.S)
+
+
+#: a script to save and run (its first line names the file), rather than code to paste
+SCRIPT = re.compile(r"\A# (\S+\.py)\n")
+
+
+@pytest.mark.parametrize("doc", [doc for doc in DOCS if python_examples((ROOT / doc).read_text())])
+def test_every_python_example_runs(doc: str, tmp_path: Path, monkeypatch) -> None:
+    """A doc's ``python`` examples run as written, in order and sharing their names (a reader pasting
+    them one after the other), with ``learn``'s steps made tiny. ``env``, where an example takes the
+    user's own, is AntMaze-v0 (a Box env whose dims the examples name). A script (first line
+    ``# name.py``) is saved under its name and run with ``--help``."""
+    import gymnasium as gym
+
+    import sb3_hiro_envs  # noqa: F401  (the IDs the examples name)
+
+    monkeypatch.chdir(tmp_path)  # anything an example writes stays in the scratch folder
+    namespace = {"env": gym.make("AntMaze-v0")}
+    for number, code in enumerate(python_examples((ROOT / doc).read_text())):
+        script = SCRIPT.match(code)
+        if script:
+            path = tmp_path / script.group(1)
+            path.write_text(code)
+            result = subprocess.run(["python", path.name, "--help"], capture_output=True, text=True, timeout=300)
+            assert result.returncode == 0, f"{doc}: {path.name}\n{result.stderr[-3000:]}"
+            continue
+        small = re.sub(r"\.learn\([^)]*\)", ".learn(64)", code)
+        exec(compile(small, f"{doc}, python example {number}", "exec"), namespace)
+
+
+def test_the_documented_signature_shows_the_real_defaults() -> None:
+    """The README's ``HIRO(...)`` signature gives each argument its default, as ``HIRO.__init__`` has it."""
+    import ast
+    import inspect
+
+    from sb3_hiro import HIRO
+
+    (call,) = [
+        node.value
+        for code in python_examples((ROOT / "README.md").read_text())
+        for node in ast.parse(code).body
+        if isinstance(node, ast.Expr) and isinstance(node.value, ast.Call) and getattr(node.value.func, "id", "") == "HIRO"
+    ]
+    defaults = inspect.signature(HIRO.__init__).parameters
+    shown = {keyword.arg: ast.literal_eval(keyword.value) for keyword in call.keywords}
+    assert len(shown) > 15
+    wrong = {name: (value, defaults[name].default) for name, value in shown.items() if defaults[name].default != value}
+    assert not wrong, f"README shows (shown, real): {wrong}"

@@ -42,6 +42,19 @@ def test_learn_runs_and_logs_both_levels(n_envs):
         assert key in logged, key
 
 
+def test_learn_on_subprocess_envs_named_by_module_and_id():
+    # the README's form for SubprocVecEnv where the workers do not import the user's script
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    env = make_vec_env("sb3_hiro_envs:PointMaze-v0", n_envs=2, seed=0, vec_env_cls=SubprocVecEnv)
+    try:
+        model = HIRO("MlpPolicy", env, seed=0, **SMALL).learn(200)
+        assert model.num_timesteps == 200 and model.high_replay_buffer.size() > 0
+        assert model.resolved_goal_spec.goal_indices == (0, 1)  # read from the workers
+    finally:
+        env.close()
+
+
 def test_a_second_learn_call_restarts_the_high_level_schedule():
     model = make_model()
     model.learn(300)
