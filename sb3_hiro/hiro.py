@@ -66,10 +66,27 @@ def _noise_vector(name: str, value: Any, dims: int, units: str) -> np.ndarray:
     return array.astype(np.float32)
 
 
+def _is_number(value: Any, integer: bool = False) -> bool:
+    kinds = (int, np.integer) if integer else (int, float, np.integer, np.floating)
+    return isinstance(value, kinds) and not isinstance(value, (bool, np.bool_)) and bool(np.isfinite(value))
+
+
 def _positive(name: str, value: float, integer: bool = False) -> None:
-    if (integer and (not isinstance(value, (int, np.integer)) or isinstance(value, bool))) or not value > 0:
+    if not _is_number(value, integer) or not value > 0:
         kind = "a positive integer" if integer else "positive"
         raise ValueError(f"`{name}` must be {kind}, got {value!r}")
+
+
+def _in_range(name: str, value: Any, low: float, high: float, low_open: bool = False) -> None:
+    """Raise a ValueError naming the argument unless ``value`` is a number in [low, high] (``(low, high]`` if ``low_open``)."""
+    if not _is_number(value) or not (low < value if low_open else low <= value) or not value <= high:
+        interval = f"{'(' if low_open else '['}{low:g}, {high:g}]"
+        raise ValueError(f"`{name}` must be in {interval}, got {value!r}")
+
+
+def _learning_rate(name: str, value: Any) -> None:
+    if value is not None and not callable(value) and not (_is_number(value) and value >= 0):
+        raise ValueError(f"`{name}` must be a float >= 0 or a schedule (a callable of the remaining progress), got {value!r}")
 
 
 #: saved parameters that only a HIRO model has
@@ -434,6 +451,24 @@ class HIRO(OffPolicyAlgorithm):
             raise ValueError(f"HIRO needs a flat (1-D) Box observation space, got shape {self.observation_space.shape}")
         _positive("c", self.c, integer=True)
         _positive("reward_scale", self.reward_scale)
+        _in_range("tau", self.tau, 0.0, 1.0, low_open=True)
+        _in_range("gamma", self.gamma, 0.0, 1.0)
+        if self.high_gamma is not None:
+            _in_range("high_gamma", self.high_gamma, 0.0, 1.0)
+        for name in ("learning_rate", "actor_learning_rate", "high_learning_rate", "high_actor_learning_rate"):
+            _learning_rate(name, getattr(self, name))
+        # a whole float (rl-zoo YAML's ``!!float 1e4``) counts as SB3's TD3 takes it
+        starts = self.learning_starts
+        if not _is_number(starts) or starts < 0 or starts != int(starts):
+            raise ValueError(f"`learning_starts` must be an integer >= 0, got {self.learning_starts!r}")
+        if not _is_number(self.gradient_steps, integer=True) or self.gradient_steps < -1:
+            raise ValueError(
+                "`gradient_steps` must be an integer >= 0, or -1 (as many as the rollout's env steps), "
+                f"got {self.gradient_steps!r}"
+            )
+        if not _is_number(self.high_gradient_steps, integer=True) or self.high_gradient_steps < 0:
+            raise ValueError(f"`high_gradient_steps` must be an integer >= 0, got {self.high_gradient_steps!r}")
+        _positive("correction_std_scale", self.correction_std_scale)
         _positive("high_train_freq", self.high_train_freq, integer=True)
         _positive("policy_delay", self.policy_delay, integer=True)
         _positive("buffer_size", self.buffer_size, integer=True)
@@ -455,12 +490,11 @@ class HIRO(OffPolicyAlgorithm):
             raise ValueError(f"`critic_weight_decay` must be a float >= 0, got {self.critic_weight_decay!r}")
         if not isinstance(self.handle_timeout_termination, (bool, np.bool_)):
             raise ValueError(f"`handle_timeout_termination` must be True or False, got {self.handle_timeout_termination!r}")
-        if self.n_correction_samples < 0:
-            raise ValueError(f"`n_correction_samples` must be >= 0, got {self.n_correction_samples}")
+        if not _is_number(self.n_correction_samples, integer=True) or self.n_correction_samples < 0:
+            raise ValueError(f"`n_correction_samples` must be an integer >= 0, got {self.n_correction_samples!r}")
         _positive("sparse_reward_radius", self.sparse_reward_radius)
         _positive("pretrain_goal_std_scale", self.pretrain_goal_std_scale)
-        if not 0.0 <= self.low_relabel_fraction <= 1.0:
-            raise ValueError(f"`low_relabel_fraction` must be in [0, 1], got {self.low_relabel_fraction!r}")
+        _in_range("low_relabel_fraction", self.low_relabel_fraction, 0.0, 1.0)
         if self.low_relabel_fraction > 0 and not (
             self.replay_buffer_class is None or issubclass(self.replay_buffer_class, variants.GoalRelabelReplayBuffer)
         ):

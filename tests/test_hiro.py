@@ -261,6 +261,20 @@ class UnboundedNoDefaultsEnv(gym.Env):
         (UnboundedNoDefaultsEnv(), {"goal_spec": {"goal_indices": (0,)}}, "unbounded"),
         (TinyPointEnv(), {"c": 0}, "`c` must be a positive integer, got 0"),
         (TinyPointEnv(), {"reward_scale": -1.0}, "`reward_scale` must be positive, got -1.0"),
+        (TinyPointEnv(), {"reward_scale": "big"}, "`reward_scale` must be positive, got 'big'"),
+        (TinyPointEnv(), {"tau": 2.0}, r"`tau` must be in \(0, 1\], got 2.0"),
+        (TinyPointEnv(), {"tau": 0}, r"`tau` must be in \(0, 1\], got 0"),
+        (TinyPointEnv(), {"gamma": 1.5}, r"`gamma` must be in \[0, 1\], got 1.5"),
+        (TinyPointEnv(), {"high_gamma": -0.1}, r"`high_gamma` must be in \[0, 1\], got -0.1"),
+        (TinyPointEnv(), {"actor_learning_rate": -1e-4}, r"`actor_learning_rate` must be a float >= 0 or a schedule"),
+        (TinyPointEnv(), {"high_learning_rate": "fast"}, r"`high_learning_rate` must be a float >= 0 or a schedule"),
+        (TinyPointEnv(), {"learning_starts": -5}, r"`learning_starts` must be an integer >= 0, got -5"),
+        (TinyPointEnv(), {"learning_starts": 10.5}, r"`learning_starts` must be an integer >= 0, got 10.5"),
+        (TinyPointEnv(), {"gradient_steps": -2}, r"`gradient_steps` must be an integer >= 0, or -1 .*got -2"),
+        (TinyPointEnv(), {"high_gradient_steps": 1.5}, r"`high_gradient_steps` must be an integer >= 0, got 1.5"),
+        (TinyPointEnv(), {"n_correction_samples": 2.5}, r"`n_correction_samples` must be an integer >= 0, got 2.5"),
+        (TinyPointEnv(), {"correction_std_scale": 0.0}, r"`correction_std_scale` must be positive, got 0.0"),
+        (TinyPointEnv(), {"low_relabel_fraction": 1.5}, r"`low_relabel_fraction` must be in \[0, 1\], got 1.5"),
         (TinyPointEnv(), {"correction": "magic"}, "Unknown correction='magic'; allowed values"),
         (TinyPointEnv(), {"critic_loss": "l1"}, "Unknown critic_loss='l1'"),
         (TinyPointEnv(), {"critic_loss": ["huber"]}, r"Unknown critic_loss=\['huber'\]; allowed values"),
@@ -285,6 +299,22 @@ class UnboundedNoDefaultsEnv(gym.Env):
 def test_bad_input_gets_a_clear_error(env, kwargs, match):
     with pytest.raises(ValueError, match=match):
         HIRO("MlpPolicy", env, **kwargs)
+
+
+def test_edge_values_that_are_allowed():
+    # -1 gradient steps (as many as env steps), a whole float warm-up (rl-zoo YAML's !!float), tau 1, gamma 0 or 1,
+    # a learning-rate schedule and 0 random correction candidates (the original goal and the achieved change only)
+    model = make_model(
+        gradient_steps=-1,
+        learning_starts=50.0,
+        tau=1.0,
+        gamma=0.0,
+        high_gamma=1.0,
+        learning_rate=lambda progress: 1e-3 * progress,
+        n_correction_samples=0,
+    )
+    model.learn(120)
+    assert model.num_timesteps == 120
 
 
 def test_target_policy_noise_per_dim_in_each_levels_units():
