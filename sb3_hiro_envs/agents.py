@@ -45,6 +45,13 @@ class Agent:
     def __init__(
         self, name: str, cell_size: float, frame_skip: int, n_qpos_obs: int, n_qvel_obs: int, reset_noise_scale: float = 0.1
     ) -> None:
+        scale = reset_noise_scale
+        if (
+            isinstance(scale, (bool, np.bool_))
+            or not isinstance(scale, (int, float, np.integer, np.floating))
+            or not (np.isfinite(scale) and scale >= 0)
+        ):
+            raise ValueError(f"reset_noise_scale={reset_noise_scale!r} must be a finite number >= 0 (the release: 0.1)")
         self.name = name
         self.cell_size = cell_size
         self.frame_skip = frame_skip

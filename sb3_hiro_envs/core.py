@@ -176,6 +176,9 @@ class HIROMujocoEnv(MujocoEnv):
         camera_name: str | None = None,
     ) -> None:
         check_render_mode(render_mode)
+        for name, size in (("width", width), ("height", height)):
+            if isinstance(size, (bool, np.bool_)) or not isinstance(size, (int, np.integer)) or size <= 0:
+                raise ValueError(f"{name}={size!r} must be a positive integer (pixels of rendered images)")
         self.agent = agent
         self._marker_height = marker_height
         self._t = 0
@@ -192,6 +195,11 @@ class HIROMujocoEnv(MujocoEnv):
             camera_name=TOP_DOWN_CAMERA if camera_name is None else camera_name,
         )
         assert abs(self.dt - dt) < 1e-9, f"unexpected timestep {self.model.opt.timestep}"
+        if camera_name is not None and mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, camera_name) < 0:
+            cameras = [mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(self.model.ncam)]
+            raise ValueError(
+                f"camera_name={camera_name!r} is not a camera of this env; choose one of {cameras} (None: the top-down one)"
+            )
         self._target_site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, TARGET_SITE)
         self._subgoal_site = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, SUBGOAL_SITE)
         # Markers are moved through model.site_pos: MuJoCo must not treat them as sitting on their body's frame.

@@ -18,6 +18,19 @@ APPLE_RGBA = (0.9, 0.1, 0.1, 1.0)
 BOMB_RGBA = (0.1, 0.1, 0.1, 1.0)
 
 
+#: rllab's Gather values of the arguments checked by name
+_RLLAB = {"catch_range": 1.0, "sensor_range": 6.0, "sensor_span": 2 * math.pi}
+
+
+def _real(value: object) -> bool:
+    """Whether ``value`` is a finite real number (not a bool)."""
+    return (
+        isinstance(value, (int, float, np.integer, np.floating))
+        and not isinstance(value, (bool, np.bool_))
+        and bool(np.isfinite(value))
+    )
+
+
 def build_gather_mjcf(agent: Agent, activity_range: float, n_objects: int) -> str:
     """The MJCF of rllab's Gather arena: the agent, four walls 1 high at ``activity_range + 1``, object sites.
 
@@ -180,6 +193,18 @@ class GatherEnv(HIROMujocoEnv):
         camera_name: str | None = None,
     ) -> None:
         agent_obj = make_agent(agent, reset_noise_scale=reset_noise_scale)
+        # the arena holds (2 * (activity_range // 2))^2 - 1 object cells: at least 3
+        if not _real(activity_range) or activity_range < 2:
+            raise ValueError(f"activity_range={activity_range!r} must be a number >= 2 (rllab's Gather: 10)")
+        for name, value in (("catch_range", catch_range), ("sensor_range", sensor_range), ("sensor_span", sensor_span)):
+            if not _real(value) or not value > 0:
+                raise ValueError(f"{name}={value!r} must be a number > 0 (rllab's Gather: {_RLLAB[name]:g})")
+        if not _real(robot_object_spacing) or robot_object_spacing < 0:
+            raise ValueError(f"robot_object_spacing={robot_object_spacing!r} must be a number >= 0 (rllab's Gather: 2)")
+        if not _real(dying_cost):
+            raise ValueError(f"dying_cost={dying_cost!r} must be a finite number")
+        if not (len(healthy_z_range) == 2 and all(map(_real, healthy_z_range)) and healthy_z_range[0] < healthy_z_range[1]):
+            raise ValueError(f"healthy_z_range={healthy_z_range!r} must be (low, high) with low < high")
         half = int(activity_range // 2)
         n_cells = (2 * half) ** 2 - 1
         if n_apples < 0 or n_bombs < 0 or n_apples + n_bombs > n_cells:
@@ -187,8 +212,8 @@ class GatherEnv(HIROMujocoEnv):
                 f"n_apples={n_apples!r}, n_bombs={n_bombs!r}: need 0 <= n_apples + n_bombs <= {n_cells} for "
                 f"activity_range={activity_range!r}"
             )
-        if n_bins < 1:
-            raise ValueError(f"n_bins={n_bins!r} must be at least 1")
+        if not isinstance(n_bins, (int, np.integer)) or isinstance(n_bins, bool) or n_bins < 1:
+            raise ValueError(f"n_bins={n_bins!r} must be an integer >= 1")
         self.n_apples = n_apples
         self.n_bombs = n_bombs
         self.activity_range = activity_range

@@ -296,6 +296,11 @@ def test_gather_sensor_bins_are_relative_to_the_heading() -> None:
         ({"target": (100.0, 0.0)}, "target=(100.0, 0.0)"),
         ({"layout": "fall", "target": (0.0, 16.0)}, "target=(0.0, 16.0)"),
         ({"render_mode": "ascii"}, "render_mode='ascii'"),
+        ({"reset_noise_scale": -0.1}, "reset_noise_scale=-0.1"),
+        ({"reset_noise_scale": "small"}, "reset_noise_scale='small'"),
+        ({"width": 0}, "width=0"),
+        ({"height": 64.5}, "height=64.5"),
+        ({"camera_name": "side"}, "camera_name='side'"),
     ],
 )
 def test_bad_input_gets_a_clear_error(kwargs: dict, argument: str) -> None:
@@ -309,6 +314,17 @@ def test_bad_gather_and_subgoal_input_gets_a_clear_error() -> None:
         GatherEnv(render_mode="video")
     with pytest.raises(ValueError, match="n_apples=95"):
         GatherEnv(n_apples=95)
+    for kwargs, argument in (
+        ({"activity_range": -3}, "activity_range=-3 must be a number >= 2"),
+        ({"catch_range": 0}, "catch_range=0 must be a number > 0"),
+        ({"sensor_span": "wide"}, "sensor_span='wide' must be a number > 0"),
+        ({"robot_object_spacing": -1.0}, "robot_object_spacing=-1.0 must be a number >= 0"),
+        ({"healthy_z_range": (1.0, 0.2)}, r"healthy_z_range=\(1.0, 0.2\) must be \(low, high\)"),
+        ({"n_bins": 2.5}, "n_bins=2.5 must be an integer >= 1"),
+        ({"reset_noise_scale": float("nan")}, "reset_noise_scale=nan"),
+    ):
+        with pytest.raises(ValueError, match=argument):
+            GatherEnv(**kwargs)
     env = MazeEnv()
     with pytest.raises(ValueError, match="position="):
         env.set_subgoal(np.zeros(4))
