@@ -112,6 +112,26 @@ def make_env(env_id: str, evaluation: bool = False) -> Any:
     return SuccessInfo(env) if isinstance(env.observation_space, spaces.Dict) else env
 
 
+def check_env_id(parser: argparse.ArgumentParser, env_id: str, algos: list[str], gym_packages: list[str]) -> None:
+    """Stop with a usage error, before any run starts, if ``env_id`` is not registered (after ``--gym-packages``)
+    or, for HIRO's rows, has no entry in the packaged hyperparams/hiro.yml."""
+    import gymnasium as gym
+    import yaml
+
+    from sb3_hiro.zoo import DEFAULT_HYPERPARAMS
+
+    import_gym_packages(list(gym_packages))
+    try:
+        gym.spec(env_id)
+    except gym.error.Error as error:
+        parser.error(f"--env {env_id}: {error} (an env of another package needs --gym-packages)")
+    if any(algo not in FLAT for algo in algos):
+        with open(DEFAULT_HYPERPARAMS) as f:
+            entries = sorted(yaml.safe_load(f))
+        if env_id not in entries:
+            parser.error(f"--env {env_id} has no entry in {DEFAULT_HYPERPARAMS} for HIRO's rows; the entries: {entries}")
+
+
 def import_gym_packages(packages: list[str]) -> None:
     """Import the modules that register the envs (``--gym-packages``, as rl-zoo3's), in this process."""
     import importlib
@@ -712,6 +732,15 @@ def main() -> None:
         parser.error("--set changes the settings, so give the rows a --tag to tell them apart")
     if overrides and set(FLAT) & set(args.algos):
         parser.error("--set applies to HIRO's rows only; run td3 in a command of its own")
+    for flag, value in (("--steps", args.steps), ("--eval-freq", args.eval_freq), ("--eval-episodes", args.eval_episodes)):
+        if value <= 0 and not args.plot_only and not args.best_so_far:
+            parser.error(f"{flag} must be a positive number, got {value}")
+    if args.workers <= 0:
+        parser.error(f"--workers must be a positive number of processes, got {args.workers}")
+    if any(seed < 0 for seed in args.seeds):
+        parser.error(f"--seeds must be integers >= 0, got {args.seeds}")
+    if not args.plot_only:
+        check_env_id(parser, args.env, args.algos, args.gym_packages)
     if args.best_episodes < 0:
         parser.error(f"--best-episodes must be 0 (no best model) or a positive number of episodes, got {args.best_episodes}")
     if args.probe_trials < 0:

@@ -436,3 +436,23 @@ def test_update_ways_bfloat16_and_compiled_by_hand(ways: ModuleType) -> None:
     with pytest.raises(ValueError, match="default MLPs"):
         policy.actor.mu[1] = th.nn.Tanh()
         ways.td3_update_by_hand_compiled(policy, 0.99, noise, 0.005, "huber")
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--env", "Nope-v0"], "--env Nope-v0: Environment `Nope` doesn't exist"),
+        (["--env", "CartPole-v1", "--algos", "hiro"], "--env CartPole-v1 has no entry in"),
+        (["--steps", "-5"], "--steps must be a positive number, got -5"),
+        (["--eval-freq", "0"], "--eval-freq must be a positive number, got 0"),
+        (["--workers", "0"], "--workers must be a positive number of processes, got 0"),
+        (["--seeds", "0", "-1"], r"--seeds must be integers >= 0, got [0, -1]"),
+    ],
+)
+def test_learning_benchmark_stops_on_bad_arguments_before_any_run(args, message, learning, monkeypatch, capsys, tmp_path):
+    monkeypatch.setattr(sys, "argv", ["learning.py", *args, "--out", str(tmp_path / "out")])
+    with pytest.raises(SystemExit) as stop:
+        learning.main()
+    assert stop.value.code == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()  # nothing started, nothing written
