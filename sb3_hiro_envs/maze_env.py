@@ -38,6 +38,27 @@ def build_maze_mjcf(agent: Agent, layout: Layout) -> str:
     return mjcf_to_string(tree)
 
 
+def _crossed_face_axis(center: tuple[float, float], half: float, start: tuple[float, float], end: tuple[float, float]) -> int:
+    """The axis (0: x, 1: y) of the face of a square footprint that the move from ``start`` to ``end`` (inside it) crosses.
+
+    The footprint is the intersection of an x slab and a y slab; the face crossed is that of the slab the move
+    enters last. A push through a face moves the block along its normal, as a contact would: a point coming
+    from below pushes the block up, whatever the share of its move along x. When ``start`` already lies in both
+    slabs (no face crossed), the larger component of the move.
+    """
+    entry = []
+    for axis in (0, 1):
+        gap = start[axis] - center[axis]
+        if abs(gap) < half:
+            entry.append(-math.inf)  # inside this slab from the start
+        else:
+            face = center[axis] + math.copysign(half, gap)
+            entry.append((face - start[axis]) / (end[axis] - start[axis]))
+    if entry[0] == entry[1] == -math.inf:
+        return 0 if abs(end[0] - start[0]) >= abs(end[1] - start[1]) else 1
+    return 0 if entry[0] >= entry[1] else 1
+
+
 class _KinematicBlock:
     """A movable block as the point's collision check sees it: its footprint and slide joints.
 
@@ -266,8 +287,8 @@ class MazeEnv(HIROMujocoEnv):
 
         As the release: the move is stopped when it ends inside a wall cell. Movable blocks, which the
         point cannot push through MuJoCo, are pushed kinematically: a block the point walks into is moved
-        along the larger component of the move (if it slides that way) so that its face stays at the
-        point's centre, without entering a wall or passing its joint range; when it cannot move (far
+        along the normal of the face the point crossed (if it slides that way), as a contact pushes it, so
+        that this face stays at the point's centre, without entering a wall or passing its joint range; when it cannot move (far
         enough), the point stops. A falling block whose footprint lies over the chasm drops into it (top
         flush with the platform) and is then floor. The point has no z joint and cannot fall: the chasm
         stops it like a wall, except where a fallen block fills it.
@@ -281,16 +302,18 @@ class MazeEnv(HIROMujocoEnv):
                 continue
             cx, cy = block.center(qpos)
             if abs(new_x - cx) < block.half and abs(new_y - cy) < block.half:
-                if not self._push(block, new_x - x, new_y - y, new_x, new_y):
+                axis = _crossed_face_axis((cx, cy), block.half, (x, y), (new_x, new_y))
+                if not self._push(block, axis, new_x - x, new_y - y, new_x, new_y):
                     return True
         if code == _CHASM:
             return not any(block.fallen(qpos) and block.covers(qpos, new_x, new_y) for block in self._blocks)
         return False
 
-    def _push(self, block: _KinematicBlock, dx: float, dy: float, new_x: float, new_y: float) -> bool:
-        """Push ``block`` out of the point's way; whether the point may complete its move."""
+    def _push(self, block: _KinematicBlock, axis: int, dx: float, dy: float, new_x: float, new_y: float) -> bool:
+        """Push ``block`` along ``axis`` (0: x, 1: y), the normal of the face the point crossed, so that face stays at
+        the point's centre; whether the point may complete its move (of ``dx``, ``dy``, ending at ``new_x``, ``new_y``).
+        """
         qpos = self.data.qpos
-        axis = 0 if abs(dx) >= abs(dy) else 1
         move = (dx, dy)[axis]
         adr = block.qpos_adr[axis]
         if adr < 0 or move == 0.0:

@@ -148,6 +148,32 @@ def test_point_push_block_moves_when_pushed_and_blocks_the_corridor() -> None:
     assert env.unwrapped._blocked(0.0, 5.0, 0.0, 9.0)
 
 
+def _point_moves(env: MazeEnv, moves: list[tuple[float, int]]) -> None:
+    """Walk the point at full speed: ``(heading, steps)`` pairs."""
+    for heading, steps in moves:
+        env.data.qpos[2] = heading
+        for _ in range(steps):
+            env.step(np.array([1.0, 0.0]))
+
+
+def test_point_pushes_the_block_along_the_normal_of_the_face_it_crosses() -> None:
+    # A point crossing the block's lower face moves it up (+y), as a contact would, however large the x share of
+    # its move: a diagonal step from below once shoved the block sideways, out of the corridor, in one step.
+    env = MazeEnv("point", "push")
+    env.reset(seed=0)
+    env.data.qpos[:3] = (0.5, 1.95, np.radians(30))
+    _point_moves(env, [(np.radians(30), 1)])
+    assert env.data.qpos[3] == pytest.approx(0.0)  # block x: unmoved
+    assert env.data.qpos[4] == pytest.approx(0.05, abs=1e-6)  # block y: the face stays at the point
+    _point_moves(env, [(np.pi / 2, 40)])
+    assert env.data.qpos[1] < 6.5 and not env._get_info()["is_success"]  # the corridor is filled
+    # The task's way: round the left of the block, push it right from its left face, then go up past it.
+    env.reset(seed=0)
+    _point_moves(env, [(np.pi, 20), (np.pi / 2, 20), (0.0, 25), (np.pi, 4), (np.pi / 2, 30)])
+    assert env.data.qpos[3] > 2.5  # block pushed right, into the free cell
+    assert env._get_info()["is_success"]
+
+
 def test_ant_fall_starts_on_the_platform_and_falls_into_the_chasm() -> None:
     env = MazeEnv("ant", "fall")
     env.reset(seed=0)
