@@ -456,3 +456,65 @@ def test_learning_benchmark_stops_on_bad_arguments_before_any_run(args, message,
     assert stop.value.code == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "out").exists()  # nothing started, nothing written
+
+
+def test_training_episodes_reads_the_exploring_episodes_from_a_saved_buffer(tmp_path, monkeypatch, capsys):
+    spec = importlib.util.spec_from_file_location("training_episodes", ROOT / "benchmarks" / "training_episodes.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    # 2 finished episodes of 500 steps and one still running when the buffer is saved
+    model = HIRO("MlpPolicy", "PointMaze-v0", learning_starts=10_000, seed=0, policy_kwargs={"net_arch": [16]})
+    model.learn(1200)
+    buffer = tmp_path / "buffer.pkl"
+    model.save_replay_buffer(buffer)
+    out = tmp_path / "episodes.csv"
+    monkeypatch.setattr(
+        sys,
+        "argv",
+        ["training_episodes.py", "--env", "PointMaze-v0", "--buffer", str(buffer), "--block", "500", "--out", str(out)],
+    )
+    module.main()
+    assert "2 training episodes" in capsys.readouterr().out
+    rows = out.read_text().splitlines()
+    assert rows[0] == "step_from,step_to,episodes,final_step_success,any_step_success,final_distance"
+    assert [row.split(",")[:3] for row in rows[1:]] == [["0", "500", "1"], ["500", "1000", "1"]]
+    # each episode's own final distance: the last state's x, y against the target it observed
+    high = model.high_replay_buffer
+    final = high.next_observations[49, 0]
+    assert float(rows[1].split(",")[5]) == pytest.approx(np.linalg.norm(final[:2] - final[7:9]), abs=1e-3)
+
+
+def test_training_episodes_outcomes_use_each_episodes_own_target():
+    spec = importlib.util.spec_from_file_location("training_episodes", ROOT / "benchmarks" / "training_episodes.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    # obs: x, y, t, target x, y; two episodes of 2 windows of 2 steps; the first ends at its target, the second
+    # passes its target and ends away from it
+    w = np.zeros((4, 2, 5))
+    w[0:2, :, 3:] = (5.0, 0.0)
+    w[2:4, :, 3:] = (0.0, 5.0)
+    w[0, :, 2], w[1, :, 2], w[2, :, 2], w[3, :, 2] = (0.0, 0.001), (0.002, 0.003), (0.0, 0.001), (0.002, 0.003)
+    w[2, 1, :2] = (0.0, 5.0)  # at the second target mid-episode
+    nxt = np.zeros((4, 5))
+    nxt[:, 3:] = w[:, 0, 3:]
+    nxt[1, :2] = (5.0, 0.5)  # the first ends 0.5 from its target
+    nxt[3, :2] = (0.0, -1.0)  # the second ends 6 from its own
+    ends = np.array([False, True, False, True])
+    outcomes = module.episode_outcomes(w, np.full(4, 2), nxt, ends, 2, (0, 1), (3, 4), 2.5)
+    assert outcomes == [(0, pytest.approx(0.5), True, True), (2, pytest.approx(6.0), False, True)]
+
+
+def test_training_episodes_of_a_buffer_without_a_finished_episode(tmp_path, monkeypatch, capsys):
+    spec = importlib.util.spec_from_file_location("training_episodes", ROOT / "benchmarks" / "training_episodes.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    model = HIRO("MlpPolicy", "PointMaze-v0", learning_starts=10_000, seed=0, policy_kwargs={"net_arch": [16]})
+    model.learn(100)
+    model.save_replay_buffer(tmp_path / "buffer.pkl")
+    out = tmp_path / "episodes.csv"
+    argv = ["training_episodes.py", "--env", "PointMaze-v0", "--buffer", str(tmp_path / "buffer.pkl"), "--out", str(out)]
+    monkeypatch.setattr(sys, "argv", argv)
+    module.main()
+    assert "0 training episodes" in capsys.readouterr().out
+    assert out.read_text().splitlines() == [",".join(module.FIELDS)]

@@ -1,0 +1,145 @@
+"""
+How often a HIRO run's exploring (training) episodes end at their target, read from its saved replay buffers.
+
+Set beside the deterministic evaluations it tells two failures apart: a task that the behaviour policy (with its
+exploration noise) solves in some episodes while the learned policy never does, and one that no episode solves.
+The high-level buffer keeps each c-step window's states (the last ``high_buffer_size`` windows) and the state
+after it; an episode starts where the time dim of a window's first state is 0. Per block of ``--block`` env
+steps this prints the episodes' final-step success (the x, y distance from the episode's own target, read
+from the observation's target dims, below the task's success distance: the paper's success, as the env's
+``info["is_success"]`` at the last step), their any-step success and their mean final distance.
+
+Usage::
+
+    python benchmarks/training_episodes.py --env PointPush-v0 \
+        --buffer results/pointpush_1m/checkpoints/hiro_peer_all_300_seed0_replay_buffer.pkl \
+        --out results/pointpush_1m/training_episodes_seed0.csv
+
+``--last-step`` (the checkpoint's step) dates the blocks of a buffer that has wrapped round; a buffer that has not
+starts at step 0. Only envs whose target is x, y (the Maze and Push tasks) are supported.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+
+import gymnasium as gym
+import numpy as np
+from stable_baselines3.common.save_util import load_from_pkl
+
+import sb3_hiro  # noqa: F401  (registers the envs)
+
+FIELDS = ["step_from", "step_to", "episodes", "final_step_success", "any_step_success", "final_distance"]
+
+
+def episode_outcomes(
+    windows: np.ndarray,
+    lengths: np.ndarray,
+    next_obs: np.ndarray,
+    ends: np.ndarray,
+    time_dim: int,
+    goal_dims,
+    target_dims,
+    radius: float,
+) -> list[tuple[int, float, bool, bool]]:
+    """Per finished episode (in buffer order): its first window's index, final distance, final-step and any-step success.
+
+    :param windows: ``(n, c, obs_dim)`` states of each window, oldest first.
+    :param lengths: ``(n,)`` number of valid steps of each window.
+    :param next_obs: ``(n, obs_dim)`` the state after each window.
+    :param ends: ``(n,)`` whether the episode ended with the window (its done or time-out flag).
+    :param time_dim: index of the time feature (0 at an episode's first state).
+    :param goal_dims: indices of the agent's x, y.
+    :param target_dims: indices of the target's x, y.
+    :param radius: success distance.
+    """
+    goal_dims, target_dims = list(goal_dims), list(target_dims)
+    starts = np.flatnonzero(np.abs(windows[:, 0, time_dim]) < 1e-9)
+    outcomes = []
+    for k, start in enumerate(starts):
+        end = starts[k + 1] if k + 1 < len(starts) else len(windows)
+        if not ends[end - 1]:
+            continue  # still running when the buffer was saved (or its start was overwritten)
+        states = np.concatenate([windows[i, : lengths[i]] for i in range(start, end)] + [next_obs[end - 1][None]])
+        distance = np.linalg.norm(states[:, goal_dims] - states[:, target_dims], axis=-1)
+        outcomes.append((int(start), float(distance[-1]), bool(distance[-1] < radius), bool((distance < radius).any())))
+    return outcomes
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--buffer", required=True, help="a replay-buffer file of HIRO.save_replay_buffer")
+    parser.add_argument("--env", required=True, help="the run's env ID (target dims, time dim, success distance)")
+    parser.add_argument("--block", type=int, default=50_000, help="env steps per row")
+    parser.add_argument("--last-step", type=int, help="the step the buffer was saved at (for a buffer that has wrapped)")
+    parser.add_argument("--out", help="also write the rows to this CSV")
+    args = parser.parse_args()
+    if args.block <= 0:
+        parser.error(f"--block must be a positive number of steps, got {args.block}")
+    if not os.path.isfile(args.buffer):
+        parser.error(f"--buffer {args.buffer}: no such file")
+    env = gym.make(args.env).unwrapped
+    spec, task = getattr(env, "hiro_goal_spec", None), getattr(env, "task", None)
+    if spec is None or task is None or getattr(task, "target_dim", 2) != 2:
+        parser.error(f"--env {args.env}: only the sb3_hiro_envs tasks with an x, y target (Maze, Push) are supported")
+    target_dims = spec["hidden_indices"]
+    time_dim = target_dims[0] - 1  # the observation: agent state, t * 0.001, target
+    buffers = load_from_pkl(args.buffer)
+    if not (isinstance(buffers, dict) and "high" in buffers):
+        parser.error(f"--buffer {args.buffer} does not hold HIRO replay buffers")
+    high = buffers["high"]
+    if high.n_envs != 1:
+        parser.error(f"--buffer {args.buffer}: a buffer of {high.n_envs} envs; one env's windows are needed")
+    n = high.buffer_size if high.full else high.pos
+    order = np.concatenate([np.arange(high.pos, high.buffer_size), np.arange(high.pos)]) if high.full else np.arange(n)
+    windows, lengths = high.window_observations[order], high.window_lengths[order]
+    next_obs = high.next_observations[order, 0]
+    ends = (high.dones[order, 0] > 0) | (high.timeouts[order, 0] > 0)
+    first_step = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+    if high.full:
+        if args.last_step is None:
+            parser.error("this buffer has wrapped round: give --last-step (the step it was saved at) to date its rows")
+        first_step = first_step + args.last_step - int(lengths.sum())
+    outcomes = episode_outcomes(
+        windows, lengths, next_obs, ends, time_dim, spec["goal_indices"][:2], target_dims, task.success_distance
+    )
+    rows = []
+    steps = np.array([first_step[start] for start, *_ in outcomes], dtype=np.int64)
+    first_block = (int(steps.min()) // args.block) * args.block if len(steps) else 0
+    for block_start in range(first_block, int(steps.max()) + 1 if len(steps) else 0, args.block):
+        mask = (steps >= block_start) & (steps < block_start + args.block)
+        if not mask.any():
+            continue
+        chosen = [o for o, m in zip(outcomes, mask, strict=True) if m]
+        rows.append(
+            {
+                "step_from": block_start,
+                "step_to": block_start + args.block,
+                "episodes": len(chosen),
+                "final_step_success": round(float(np.mean([o[2] for o in chosen])), 4),
+                "any_step_success": round(float(np.mean([o[3] for o in chosen])), 4),
+                "final_distance": round(float(np.mean([o[1] for o in chosen])), 3),
+            }
+        )
+    print(
+        f"{args.env}: {len(outcomes)} training episodes (with exploration noise), success distance {task.success_distance:g}"
+    )
+    print("steps            episodes  final-step success  any-step success  final distance")
+    for row in rows:
+        span = f"{row['step_from'] // 1000:5d}k-{row['step_to'] // 1000:5d}k"
+        print(
+            f"{span}  {row['episodes']:8d}  {row['final_step_success']:18.3f}  {row['any_step_success']:16.3f}"
+            f"  {row['final_distance']:14.2f}"
+        )
+    if args.out:
+        os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
+        with open(args.out, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=FIELDS)
+            writer.writeheader()
+            writer.writerows(rows)
+
+
+if __name__ == "__main__":
+    main()
