@@ -19,6 +19,7 @@ import gymnasium as gym
 import numpy as np
 
 import sb3_hiro_envs  # noqa: F401  (registers the envs)
+from sb3_hiro.cli import check_positive
 
 ANT_IDS = ("Ant-v5", "AntMaze-v0", "AntPush-v0", "AntFall-v0", "AntGather-v0")
 POINT_IDS = ("PointMaze-v0", "PointPush-v0", "PointFall-v0")
@@ -75,6 +76,7 @@ def main() -> None:
     parser.add_argument("--point-steps", type=int, default=50000, help="steps per round for the point envs")
     parser.add_argument("--rounds", type=int, default=3, help="rounds; the best of each env is kept")
     args = parser.parse_args()
+    check_positive(parser, steps=args.steps, point_steps=args.point_steps, rounds=args.rounds)
 
     best: dict[str, float] = {}
     for _ in range(args.rounds):

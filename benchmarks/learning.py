@@ -115,16 +115,12 @@ def make_env(env_id: str, evaluation: bool = False) -> Any:
 def check_env_id(parser: argparse.ArgumentParser, env_id: str, algos: list[str], gym_packages: list[str]) -> None:
     """Stop with a usage error, before any run starts, if ``env_id`` is not registered (after ``--gym-packages``)
     or, for HIRO's rows, has no entry in the packaged hyperparams/hiro.yml."""
-    import gymnasium as gym
     import yaml
 
+    from sb3_hiro.cli import check_env_id as check_registered
     from sb3_hiro.zoo import DEFAULT_HYPERPARAMS
 
-    import_gym_packages(list(gym_packages))
-    try:
-        gym.spec(env_id)
-    except gym.error.Error as error:
-        parser.error(f"--env {env_id}: {error} (an env of another package needs --gym-packages)")
+    check_registered(parser, "--env", env_id, gym_packages)
     if any(algo not in FLAT for algo in algos):
         with open(DEFAULT_HYPERPARAMS) as f:
             entries = sorted(yaml.safe_load(f))

@@ -21,6 +21,7 @@ import numpy as np
 
 import sb3_hiro  # noqa: F401  (registers the envs)
 from sb3_hiro import HIRO
+from sb3_hiro.cli import check_env_id, check_model_file, check_positive
 
 
 def rollout(model: HIRO, env: gym.Env, seed: int) -> dict[str, Any]:
@@ -83,6 +84,9 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="trajectory.png")
     args = parser.parse_args()
+    check_model_file(parser, "--model", args.model)
+    check_env_id(parser, "--env", args.env)
+    check_positive(parser, episodes=args.episodes)
 
     import matplotlib
 

@@ -33,6 +33,7 @@ import numpy as np
 
 import sb3_hiro  # noqa: F401  (registers the envs)
 from sb3_hiro import HIRO
+from sb3_hiro.cli import check_env_id, check_model_file, check_positive
 from sb3_hiro.diagnostics import (
     ANT_GOAL_GROUPS,
     clone_low_level,
@@ -65,6 +66,9 @@ def main() -> None:
         help="also the distance to its own subgoals per group of goal dims, over 3 evaluation episodes",
     )
     args = parser.parse_args()
+    check_model_file(parser, "--model", args.model)
+    check_env_id(parser, "--env", args.env)
+    check_positive(parser, trials=args.trials, fraction=args.fraction)
     if args.clone < 0:
         parser.error(f"--clone must be 0 (none) or a positive number of steps, got {args.clone}")
     if args.model is not None and args.goal_space is not None:

@@ -33,6 +33,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from learning import evaluate
 
 from sb3_hiro import HIRO
+from sb3_hiro.cli import check_env_id, check_model_file, check_positive
 
 
 def paired(high_path: str, low_path: str) -> HIRO:
@@ -146,6 +147,15 @@ def main() -> None:
     parser.add_argument("--plot", default=None, help="PNG to draw: each pairing's first evaluation episode on the maze")
     args = parser.parse_args()
     import sb3_hiro_envs  # noqa: F401  registers the envs
+
+    check_env_id(parser, "--env", args.env)
+    check_model_file(parser, "--found", args.found)
+    check_model_file(parser, "--lost", args.lost)
+    check_positive(parser, episodes=args.episodes)
+    for flag, folders in (("--runs", args.runs), ("--after-success", args.after_success)):
+        for folder in folders or []:
+            if not os.path.isdir(folder):
+                parser.error(f"{flag} {folder}: no such folder (a learning.py --out folder)")
 
     if args.runs or args.after_success:
         rows = []

@@ -47,6 +47,7 @@ from stable_baselines3.common.noise import NormalActionNoise
 import sb3_hiro  # registers the envs
 import sb3_hiro.buffers
 from sb3_hiro import HIRO, candidate_log_probs, correction_candidates, off_policy_correction, td3_learner
+from sb3_hiro.cli import check_env_id, check_positive
 from sb3_hiro.td3_learner import critic_weights_frozen
 
 #: the release's ant goal spec, for Gymnasium's Ant-v5 with x, y kept in the observation
@@ -362,6 +363,10 @@ def main() -> None:
         help="HIRO's correction_dtype in the timed runs",
     )
     args = parser.parse_args()
+    check_env_id(parser, "--env", args.env)
+    check_positive(parser, steps=args.steps, repeats=args.repeats, threads=args.threads)
+    if args.warmup < 0:
+        parser.error(f"--warmup must be 0 or a positive number of steps, got {args.warmup}")
     if args.one_core:
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
         args.threads = 1

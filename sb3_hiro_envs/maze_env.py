@@ -288,10 +288,10 @@ class MazeEnv(HIROMujocoEnv):
         As the release: the move is stopped when it ends inside a wall cell. Movable blocks, which the
         point cannot push through MuJoCo, are pushed kinematically: a block the point walks into is moved
         along the normal of the face the point crossed (if it slides that way), as a contact pushes it, so
-        that this face stays at the point's centre, without entering a wall or passing its joint range; when it cannot move (far
-        enough), the point stops. A falling block whose footprint lies over the chasm drops into it (top
-        flush with the platform) and is then floor. The point has no z joint and cannot fall: the chasm
-        stops it like a wall, except where a fallen block fills it.
+        that this face stays at the point's centre, without entering a wall or passing its joint range;
+        when it cannot move (far enough), the point stops. A falling block whose footprint lies over the
+        chasm drops into it (top flush with the platform) and is then floor. The point has no z joint and
+        cannot fall: the chasm stops it like a wall, except where a fallen block fills it.
         """
         code = self._cell_code(new_x, new_y)
         if code == _WALL:

@@ -518,3 +518,47 @@ def test_training_episodes_of_a_buffer_without_a_finished_episode(tmp_path, monk
     module.main()
     assert "0 training episodes" in capsys.readouterr().out
     assert out.read_text().splitlines() == [",".join(module.FIELDS)]
+
+
+def test_cli_checks_stop_with_a_usage_error_naming_the_flag(tmp_path, capsys):
+    import argparse
+
+    from sb3_hiro.cli import check_env_id, check_model_file, check_positive
+
+    parser = argparse.ArgumentParser(prog="script.py")
+    model = tmp_path / "model.zip"
+    model.write_bytes(b"")
+    check_model_file(parser, "--model", str(model))
+    check_model_file(parser, "--model", str(tmp_path / "model"))  # SB3's load adds the .zip
+    check_model_file(parser, "--model", None)
+    check_env_id(parser, "--env", "PointPush-v0")
+    check_env_id(parser, "--env", "sb3_hiro_envs:AntMaze-v0")
+    check_positive(parser, steps=1, eval_freq=None)
+    for call, message in (
+        (lambda: check_model_file(parser, "--found", str(tmp_path / "gone.zip")), "--found"),
+        (lambda: check_env_id(parser, "--env", "Nope-v0"), "--env Nope-v0: Environment `Nope` doesn't exist"),
+        (lambda: check_positive(parser, eval_freq=0), "--eval-freq must be a positive number, got 0"),
+    ):
+        with pytest.raises(SystemExit) as stop:
+            call()
+        assert stop.value.code == 2
+        assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("script", "args", "message"),
+    [
+        ("plot_trajectories.py", ["--model", "missing.zip"], "--model missing.zip: no such model file"),
+        ("probe_low_level.py", ["--env", "Nope-v0"], "--env Nope-v0:"),
+        ("probe_low_level.py", ["--trials", "0"], "--trials must be a positive number, got 0"),
+        ("swap_levels.py", ["--found", "a.zip", "--lost", "b.zip"], "--found a.zip: no such model file"),
+        ("throughput.py", ["--steps", "0"], "--steps must be a positive number, got 0"),
+        ("env_throughput.py", ["--rounds", "0"], "--rounds must be a positive number, got 0"),
+    ],
+)
+def test_benchmark_scripts_stop_on_bad_arguments(script, args, message, tmp_path):
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / script), *args], cwd=tmp_path, capture_output=True, text=True, timeout=120
+    )
+    assert result.returncode == 2, result.stderr[-2000:]
+    assert message in result.stderr

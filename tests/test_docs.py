@@ -101,6 +101,7 @@ def tiny(command: str) -> str:
         command = _set(command, "--clone", "20", add=False)
     elif "benchmarks/peer_differences.sh" in command or "benchmarks/point_at_scale.sh" in command:
         sizes = "STEPS=300 SEEDS=0 EVAL_FREQ=300 EVAL_EPISODES=1 BEST_EPISODES=1 PROBE_TRIALS=1"
+        command = re.sub(r"(?<!\S)SEEDS=(\"[^\"]*\"|\S+)\s+", "", command)  # the command's own seeds give way to seed 0
         command = f"{sizes} {command}"
     elif "benchmarks/dict_envs.sh" in command:
         sizes = "SEEDS=0 STEPS=300 EVAL_FREQ=300 ANT_STEPS=300 ANT_EVAL_FREQ=300 EVAL_EPISODES=1 BEST_EPISODES=1"
@@ -128,6 +129,11 @@ def test_tiny_shrinks_sizes_only() -> None:
     )
     setup = 'python -c "import torch" 2>/dev/null || pip install torch==2.13.0; pip install -e ".[zoo]" && '
     assert tiny(setup + train + " -n 20000") == f"{train} -n 300 -params {TINY_HYPERPARAMS}"
+    scale = 'ALGOS=hiro SEEDS="0 1 2" PARALLEL=1 bash benchmarks/point_at_scale.sh PointPush-v0 results/x'
+    assert tiny(scale) == (
+        "STEPS=300 SEEDS=0 EVAL_FREQ=300 EVAL_EPISODES=1 BEST_EPISODES=1 PROBE_TRIALS=1 "
+        "ALGOS=hiro PARALLEL=1 bash benchmarks/point_at_scale.sh PointPush-v0 results/x"
+    )
 
 
 def results_folders(command: str) -> list[str]:
