@@ -174,6 +174,28 @@ def test_point_pushes_the_block_along_the_normal_of_the_face_it_crosses() -> Non
     assert env._get_info()["is_success"]
 
 
+@pytest.mark.parametrize("layout", ["push", "fall"])
+def test_point_random_walks_never_enter_a_block_and_push_it_along_one_axis(layout: str) -> None:
+    env = MazeEnv("point", layout)
+    rng = np.random.default_rng(0)
+    pushes = 0
+    for episode in range(40):
+        env.reset(seed=episode)
+        (block,) = env._blocks
+        env.data.qpos[2] = np.pi / 2 + rng.uniform(-1.0, 1.0)  # towards the block, more or less
+        for _ in range(300):
+            before = np.array(block.center(env.data.qpos))
+            env.step(np.array([rng.uniform(0.3, 1.0), rng.uniform(-0.25, 0.25)]))
+            qpos = env.data.qpos
+            after = np.array(block.center(qpos))
+            moved = np.abs(after - before) > 1e-9
+            assert moved.sum() <= 1, f"episode {episode}: the block moved along x and y in one step"
+            pushes += int(moved.any())
+            inside = np.all(np.abs(qpos[:2] - after) < block.half - 1e-6)
+            assert block.fallen(qpos) or not inside, f"episode {episode}: the point is inside the block"
+    assert pushes > 100  # the walks do push the block
+
+
 def test_ant_fall_starts_on_the_platform_and_falls_into_the_chasm() -> None:
     env = MazeEnv("ant", "fall")
     env.reset(seed=0)
