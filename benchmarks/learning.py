@@ -128,18 +128,6 @@ def check_env_id(parser: argparse.ArgumentParser, env_id: str, algos: list[str],
             parser.error(f"--env {env_id} has no entry in {DEFAULT_HYPERPARAMS} for HIRO's rows; the entries: {entries}")
 
 
-def import_gym_packages(packages: list[str]) -> None:
-    """Import the modules that register the envs (``--gym-packages``, as rl-zoo3's), in this process."""
-    import importlib
-
-    import gymnasium as gym
-
-    for name in packages:
-        module = importlib.import_module(name)
-        if hasattr(gym, "register_envs"):
-            gym.register_envs(module)
-
-
 def evaluate(model: Any, env_id: str, n_episodes: int, seed: int, first_episode: int = 0) -> dict[str, float]:
     """
     The paper's protocol: deterministic, evaluation target, success at the final step.
@@ -275,7 +263,9 @@ def run(
         correction's numbers are also given for (``region_*``)
     :param gym_packages: modules to import first, to register their envs (e.g. ``gymnasium_robotics``)
     """
-    import_gym_packages(list(gym_packages))
+    from sb3_hiro.cli import import_gym_packages
+
+    import_gym_packages(gym_packages)
     if algo in FLAT and overrides:
         raise ValueError("--set applies to HIRO's rows only; run td3 in a command of its own")
     import torch as th
@@ -414,7 +404,9 @@ def reevaluate_best(
 
     :raises ValueError: if the kept best model is not the one of the best evaluation of the rows
     """
-    import_gym_packages(list(gym_packages))
+    from sb3_hiro.cli import import_gym_packages
+
+    import_gym_packages(gym_packages)
     import torch as th
     from stable_baselines3 import TD3
 
@@ -728,9 +720,10 @@ def main() -> None:
         parser.error("--set changes the settings, so give the rows a --tag to tell them apart")
     if overrides and set(FLAT) & set(args.algos):
         parser.error("--set applies to HIRO's rows only; run td3 in a command of its own")
-    for flag, value in (("--steps", args.steps), ("--eval-freq", args.eval_freq), ("--eval-episodes", args.eval_episodes)):
-        if value <= 0 and not args.plot_only and not args.best_so_far:
-            parser.error(f"{flag} must be a positive number, got {value}")
+    from sb3_hiro.cli import check_positive
+
+    if not (args.plot_only or args.best_so_far):
+        check_positive(parser, steps=args.steps, eval_freq=args.eval_freq, eval_episodes=args.eval_episodes)
     if args.workers <= 0:
         parser.error(f"--workers must be a positive number of processes, got {args.workers}")
     if any(seed < 0 for seed in args.seeds):

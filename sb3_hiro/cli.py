@@ -20,6 +20,19 @@ def check_model_file(parser: argparse.ArgumentParser, flag: str, path: str | Non
         parser.error(f"{flag} {path}: no such model file")
 
 
+def import_gym_packages(packages: Iterable[str]) -> None:
+    """Import the modules that register the envs (``--gym-packages``, as rl-zoo3's), in this process.
+
+    :param packages: Module names, e.g. ``["gymnasium_robotics"]``.
+    """
+    import gymnasium as gym
+
+    for name in packages:
+        module = importlib.import_module(name)
+        if hasattr(gym, "register_envs"):
+            gym.register_envs(module)
+
+
 def check_env_id(parser: argparse.ArgumentParser, flag: str, env_id: str, gym_packages: Iterable[str] = ()) -> None:
     """Stop unless ``env_id`` is a registered Gymnasium ID once ``gym_packages`` are imported.
 
@@ -32,10 +45,7 @@ def check_env_id(parser: argparse.ArgumentParser, flag: str, env_id: str, gym_pa
 
     import sb3_hiro_envs  # noqa: F401  (the paper's tasks)
 
-    for name in gym_packages:
-        module = importlib.import_module(name)
-        if hasattr(gym, "register_envs"):
-            gym.register_envs(module)
+    import_gym_packages(gym_packages)
     module, _, name = env_id.rpartition(":")
     try:
         if module:

@@ -26,6 +26,15 @@ ASSETS_DIR = os.path.join(os.path.dirname(__file__), "assets")
 ANT_GOAL_HALF_RANGE: tuple[float, ...] = (10.0, 10.0, 0.5, 1.0, 1.0, 1.0, 1.0) + (0.5, 0.3) * 4
 
 
+def is_real(value: object) -> bool:
+    """Whether ``value`` is a finite real number (not a bool): what the envs' numeric arguments must be."""
+    return (
+        isinstance(value, (int, float, np.integer, np.floating))
+        and not isinstance(value, (bool, np.bool_))
+        and bool(np.isfinite(value))
+    )
+
+
 class Agent:
     """Base class of the agents.
 
@@ -45,12 +54,7 @@ class Agent:
     def __init__(
         self, name: str, cell_size: float, frame_skip: int, n_qpos_obs: int, n_qvel_obs: int, reset_noise_scale: float = 0.1
     ) -> None:
-        scale = reset_noise_scale
-        if (
-            isinstance(scale, (bool, np.bool_))
-            or not isinstance(scale, (int, float, np.integer, np.floating))
-            or not (np.isfinite(scale) and scale >= 0)
-        ):
+        if not is_real(reset_noise_scale) or reset_noise_scale < 0:
             raise ValueError(f"reset_noise_scale={reset_noise_scale!r} must be a finite number >= 0 (the release: 0.1)")
         self.name = name
         self.cell_size = cell_size

@@ -10,7 +10,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.envs.mujoco.mujoco_env import DEFAULT_SIZE
 
-from sb3_hiro_envs.agents import Agent, make_agent
+from sb3_hiro_envs.agents import Agent, is_real, make_agent
 from sb3_hiro_envs.core import HIROMujocoEnv, add_markers, cached_model_path, mjcf_to_string
 
 APPLE, BOMB = 0, 1
@@ -20,15 +20,6 @@ BOMB_RGBA = (0.1, 0.1, 0.1, 1.0)
 
 #: rllab's Gather values of the arguments checked by name
 _RLLAB = {"catch_range": 1.0, "sensor_range": 6.0, "sensor_span": 2 * math.pi}
-
-
-def _real(value: object) -> bool:
-    """Whether ``value`` is a finite real number (not a bool)."""
-    return (
-        isinstance(value, (int, float, np.integer, np.floating))
-        and not isinstance(value, (bool, np.bool_))
-        and bool(np.isfinite(value))
-    )
 
 
 def build_gather_mjcf(agent: Agent, activity_range: float, n_objects: int) -> str:
@@ -194,16 +185,16 @@ class GatherEnv(HIROMujocoEnv):
     ) -> None:
         agent_obj = make_agent(agent, reset_noise_scale=reset_noise_scale)
         # the arena holds (2 * (activity_range // 2))^2 - 1 object cells: at least 3
-        if not _real(activity_range) or activity_range < 2:
+        if not is_real(activity_range) or activity_range < 2:
             raise ValueError(f"activity_range={activity_range!r} must be a number >= 2 (rllab's Gather: 10)")
         for name, value in (("catch_range", catch_range), ("sensor_range", sensor_range), ("sensor_span", sensor_span)):
-            if not _real(value) or not value > 0:
+            if not is_real(value) or not value > 0:
                 raise ValueError(f"{name}={value!r} must be a number > 0 (rllab's Gather: {_RLLAB[name]:g})")
-        if not _real(robot_object_spacing) or robot_object_spacing < 0:
+        if not is_real(robot_object_spacing) or robot_object_spacing < 0:
             raise ValueError(f"robot_object_spacing={robot_object_spacing!r} must be a number >= 0 (rllab's Gather: 2)")
-        if not _real(dying_cost):
+        if not is_real(dying_cost):
             raise ValueError(f"dying_cost={dying_cost!r} must be a finite number")
-        if not (len(healthy_z_range) == 2 and all(map(_real, healthy_z_range)) and healthy_z_range[0] < healthy_z_range[1]):
+        if not (len(healthy_z_range) == 2 and all(map(is_real, healthy_z_range)) and healthy_z_range[0] < healthy_z_range[1]):
             raise ValueError(f"healthy_z_range={healthy_z_range!r} must be (low, high) with low < high")
         half = int(activity_range // 2)
         n_cells = (2 * half) ** 2 - 1

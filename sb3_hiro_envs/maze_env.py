@@ -303,18 +303,18 @@ class MazeEnv(HIROMujocoEnv):
             cx, cy = block.center(qpos)
             if abs(new_x - cx) < block.half and abs(new_y - cy) < block.half:
                 axis = _crossed_face_axis((cx, cy), block.half, (x, y), (new_x, new_y))
-                if not self._push(block, axis, new_x - x, new_y - y, new_x, new_y):
+                if not self._push(block, axis, (new_x - x, new_y - y)[axis], new_x, new_y):
                     return True
         if code == _CHASM:
             return not any(block.fallen(qpos) and block.covers(qpos, new_x, new_y) for block in self._blocks)
         return False
 
-    def _push(self, block: _KinematicBlock, axis: int, dx: float, dy: float, new_x: float, new_y: float) -> bool:
+    def _push(self, block: _KinematicBlock, axis: int, move: float, new_x: float, new_y: float) -> bool:
         """Push ``block`` along ``axis`` (0: x, 1: y), the normal of the face the point crossed, so that face stays at
-        the point's centre; whether the point may complete its move (of ``dx``, ``dy``, ending at ``new_x``, ``new_y``).
+        the point's centre; whether the point may complete its move (``move`` along ``axis``, ending at ``new_x``,
+        ``new_y``).
         """
         qpos = self.data.qpos
-        move = (dx, dy)[axis]
         adr = block.qpos_adr[axis]
         if adr < 0 or move == 0.0:
             return False

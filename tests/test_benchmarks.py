@@ -32,6 +32,16 @@ def learning() -> ModuleType:
 
 
 @pytest.fixture(scope="module")
+def training_episodes() -> ModuleType:
+    """benchmarks/training_episodes.py, loaded as a module."""
+    spec = importlib.util.spec_from_file_location("training_episodes", ROOT / "benchmarks" / "training_episodes.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
 def swap() -> ModuleType:
     """benchmarks/swap_levels.py, loaded as a module."""
     spec = importlib.util.spec_from_file_location("swap_levels", ROOT / "benchmarks" / "swap_levels.py")
@@ -458,11 +468,7 @@ def test_learning_benchmark_stops_on_bad_arguments_before_any_run(args, message,
     assert not (tmp_path / "out").exists()  # nothing started, nothing written
 
 
-def test_training_episodes_reads_the_exploring_episodes_from_a_saved_buffer(tmp_path, monkeypatch, capsys):
-    spec = importlib.util.spec_from_file_location("training_episodes", ROOT / "benchmarks" / "training_episodes.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+def test_training_episodes_reads_the_exploring_episodes_from_a_saved_buffer(training_episodes, tmp_path, monkeypatch, capsys):
     # 2 finished episodes of 500 steps and one still running when the buffer is saved
     model = HIRO("MlpPolicy", "PointMaze-v0", learning_starts=10_000, seed=0, policy_kwargs={"net_arch": [16]})
     model.learn(1200)
@@ -474,7 +480,7 @@ def test_training_episodes_reads_the_exploring_episodes_from_a_saved_buffer(tmp_
         "argv",
         ["training_episodes.py", "--env", "PointMaze-v0", "--buffer", str(buffer), "--block", "500", "--out", str(out)],
     )
-    module.main()
+    training_episodes.main()
     assert "2 training episodes" in capsys.readouterr().out
     rows = out.read_text().splitlines()
     assert rows[0] == "step_from,step_to,episodes,final_step_success,any_step_success,final_distance"
@@ -485,10 +491,7 @@ def test_training_episodes_reads_the_exploring_episodes_from_a_saved_buffer(tmp_
     assert float(rows[1].split(",")[5]) == pytest.approx(np.linalg.norm(final[:2] - final[7:9]), abs=1e-3)
 
 
-def test_training_episodes_outcomes_use_each_episodes_own_target():
-    spec = importlib.util.spec_from_file_location("training_episodes", ROOT / "benchmarks" / "training_episodes.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+def test_training_episodes_outcomes_use_each_episodes_own_target(training_episodes):
     # obs: x, y, t, target x, y; two episodes of 2 windows of 2 steps; the first ends at its target, the second
     # passes its target and ends away from it
     w = np.zeros((4, 2, 5))
@@ -501,23 +504,20 @@ def test_training_episodes_outcomes_use_each_episodes_own_target():
     nxt[1, :2] = (5.0, 0.5)  # the first ends 0.5 from its target
     nxt[3, :2] = (0.0, -1.0)  # the second ends 6 from its own
     ends = np.array([False, True, False, True])
-    outcomes = module.episode_outcomes(w, np.full(4, 2), nxt, ends, 2, (0, 1), (3, 4), 2.5)
+    outcomes = training_episodes.episode_outcomes(w, np.full(4, 2), nxt, ends, 2, (0, 1), (3, 4), 2.5)
     assert outcomes == [(0, pytest.approx(0.5), True, True), (2, pytest.approx(6.0), False, True)]
 
 
-def test_training_episodes_of_a_buffer_without_a_finished_episode(tmp_path, monkeypatch, capsys):
-    spec = importlib.util.spec_from_file_location("training_episodes", ROOT / "benchmarks" / "training_episodes.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+def test_training_episodes_of_a_buffer_without_a_finished_episode(training_episodes, tmp_path, monkeypatch, capsys):
     model = HIRO("MlpPolicy", "PointMaze-v0", learning_starts=10_000, seed=0, policy_kwargs={"net_arch": [16]})
     model.learn(100)
     model.save_replay_buffer(tmp_path / "buffer.pkl")
     out = tmp_path / "episodes.csv"
     argv = ["training_episodes.py", "--env", "PointMaze-v0", "--buffer", str(tmp_path / "buffer.pkl"), "--out", str(out)]
     monkeypatch.setattr(sys, "argv", argv)
-    module.main()
+    training_episodes.main()
     assert "0 training episodes" in capsys.readouterr().out
-    assert out.read_text().splitlines() == [",".join(module.FIELDS)]
+    assert out.read_text().splitlines() == [",".join(training_episodes.FIELDS)]
 
 
 def test_cli_checks_stop_with_a_usage_error_naming_the_flag(tmp_path, capsys):
