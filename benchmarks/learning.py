@@ -112,15 +112,15 @@ def make_env(env_id: str, evaluation: bool = False) -> Any:
     return SuccessInfo(env) if isinstance(env.observation_space, spaces.Dict) else env
 
 
-def check_env_id(parser: argparse.ArgumentParser, env_id: str, algos: list[str], gym_packages: list[str]) -> None:
+def check_env_argument(parser: argparse.ArgumentParser, env_id: str, algos: list[str], gym_packages: list[str]) -> None:
     """Stop with a usage error, before any run starts, if ``env_id`` is not registered (after ``--gym-packages``)
     or, for HIRO's rows, has no entry in the packaged hyperparams/hiro.yml."""
     import yaml
 
-    from sb3_hiro.cli import check_env_id as check_registered
+    from sb3_hiro.cli import check_env_id
     from sb3_hiro.zoo import DEFAULT_HYPERPARAMS
 
-    check_registered(parser, "--env", env_id, gym_packages)
+    check_env_id(parser, "--env", env_id, gym_packages)
     if any(algo not in FLAT for algo in algos):
         with open(DEFAULT_HYPERPARAMS) as f:
             entries = sorted(yaml.safe_load(f))
@@ -729,7 +729,7 @@ def main() -> None:
     if any(seed < 0 for seed in args.seeds):
         parser.error(f"--seeds must be integers >= 0, got {args.seeds}")
     if not args.plot_only:
-        check_env_id(parser, args.env, args.algos, args.gym_packages)
+        check_env_argument(parser, args.env, args.algos, args.gym_packages)
     if args.best_episodes < 0:
         parser.error(f"--best-episodes must be 0 (no best model) or a positive number of episodes, got {args.best_episodes}")
     if args.probe_trials < 0:

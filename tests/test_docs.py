@@ -16,6 +16,7 @@ import os
 import re
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -277,7 +278,7 @@ def test_every_python_example_runs(doc: str, tmp_path: Path, monkeypatch) -> Non
         if script:
             path = tmp_path / script.group(1)
             path.write_text(code)
-            result = subprocess.run(["python", path.name, "--help"], capture_output=True, text=True, timeout=300)
+            result = subprocess.run([sys.executable, path.name, "--help"], capture_output=True, text=True, timeout=300)
             assert result.returncode == 0, f"{doc}: {path.name}\n{result.stderr[-3000:]}"
             continue
         small = re.sub(r"\.learn\([^)]*\)", ".learn(64)", code)
