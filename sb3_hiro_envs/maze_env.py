@@ -130,7 +130,9 @@ class MazeEnv(HIROMujocoEnv):
     hip_4, ankle_4, hip_1, ankle_1, hip_2, ankle_2, hip_3, ankle_3.
     Point: ``Box([-1, -0.25], [1, 0.25], (2,), float32)``: forward speed and turn; each step the heading
     changes by the turn, and the point moves ``0.2 * speed`` along its new heading (rllab's point, as the
-    release moves it), unless that ends inside a wall cell (the move is then undone).
+    release moves it), unless that ends inside a wall cell (the move is then undone). The point collides as
+    a point, with no radius, as in the release: it passes any gap, also the one beside a block pushed only
+    part of the way aside (PointPush's block pushed right by 0.5 lets it by on the left).
 
     ## Observation Space
     ``Box(-inf, inf, (n,), float64)``; the movable blocks are not observed.

@@ -174,6 +174,19 @@ def test_point_pushes_the_block_along_the_normal_of_the_face_it_crosses() -> Non
     assert env._get_info()["is_success"]
 
 
+def test_point_collides_as_a_point_and_slips_past_a_block_pushed_part_of_the_way() -> None:
+    # The point has no radius: a block pushed only 0.5 to the right leaves a gap on its left, and the point goes up
+    # through it to the target (as documented in MazeEnv's docstring).
+    env = MazeEnv("point", "push")
+    env.reset(seed=0)
+    env.data.qpos[:3] = (0.0, 0.0, 0.0)
+    _point_moves(env, [(np.pi, 20), (np.pi / 2, 20), (0.0, 13)])
+    assert env.data.qpos[3] == pytest.approx(0.6, abs=1e-6)  # block x, pushed by the last 3 steps
+    _point_moves(env, [(np.pi, 1), (np.pi / 2, 25)])
+    assert env.data.qpos[3] == pytest.approx(0.6, abs=1e-6) and env.data.qpos[1] > 8.5
+    assert env._get_info()["is_success"]
+
+
 @pytest.mark.parametrize("layout", ["push", "fall"])
 def test_point_random_walks_never_enter_a_block_and_push_it_along_one_axis(layout: str) -> None:
     env = MazeEnv("point", layout)
