@@ -36,11 +36,26 @@ def rollout(model: HIRO, env: gym.Env, seed: int) -> dict[str, Any]:
         obs, _, terminated, truncated, info = env.step(action)
         positions.append(obs[:2].copy())
         start, done = False, terminated or truncated
-    return {"positions": np.array(positions), "subgoals": np.array(subgoals), "info": info}
+    return {"positions": np.array(positions), "subgoals": np.array(subgoals), "info": info, "blocks": block_footprints(env)}
+
+
+def block_footprints(env: gym.Env) -> list[tuple[float, float, float, float]]:
+    """Each movable block's footprint now: centre x, y and half sizes in x, y."""
+    import mujoco
+
+    unwrapped = env.unwrapped
+    model, data = unwrapped.model, unwrapped.data
+    mujoco.mj_kinematics(model, data)  # body positions from qpos (the point moves blocks by qpos alone)
+    footprints = []
+    for block in unwrapped.layout.blocks:
+        x, y = data.body(block.name).xpos[:2]
+        half_x, half_y = model.geom(f"{block.name}_geom").size[:2]
+        footprints.append((float(x), float(y), float(half_x), float(half_y)))
+    return footprints
 
 
 def draw_layout(ax: Any, env: gym.Env) -> None:
-    """Walls (grey), chasm (black) and movable blocks (red) of a maze env, top-down."""
+    """Walls (grey), chasm (black) and movable blocks (red, where they start) of a maze env, top-down."""
     from matplotlib.patches import Rectangle
 
     unwrapped = env.unwrapped
@@ -64,6 +79,21 @@ def draw_episode(ax: Any, model: HIRO, env: gym.Env, seed: int, title: str) -> b
     result = rollout(model, env, seed)
     draw_layout(ax, env)
     path, subgoals = result["positions"], result["subgoals"]
+    from matplotlib.patches import Rectangle
+
+    for n, (x, y, half_x, half_y) in enumerate(result["blocks"]):
+        ax.add_patch(
+            Rectangle(
+                (x - half_x, y - half_y),
+                2 * half_x,
+                2 * half_y,
+                fill=False,
+                edgecolor="darkred",
+                linestyle="--",
+                lw=1.5,
+                label="block at the end" if n == 0 else None,
+            )
+        )
     ax.plot(path[:, 0], path[:, 1], color="tab:blue", lw=1.5, label="agent")
     ax.scatter(subgoals[:, 0], subgoals[:, 1], color="tab:orange", s=18, zorder=3, label="subgoals")
     for n, (x, y) in enumerate(subgoals):

@@ -101,8 +101,10 @@ def tiny(command: str) -> str:
         command = _set(command, "--trials", "2")
         command = _set(command, "--clone", "20", add=False)
     elif "benchmarks/peer_differences.sh" in command or "benchmarks/point_at_scale.sh" in command:
-        sizes = "STEPS=300 SEEDS=0 EVAL_FREQ=300 EVAL_EPISODES=1 BEST_EPISODES=1 PROBE_TRIALS=1"
-        command = re.sub(r"(?<!\S)SEEDS=(\"[^\"]*\"|\S+)\s+", "", command)  # the command's own seeds give way to seed 0
+        own = re.search(r"(?<!\S)SEEDS=(\"[^\"]*\"|\S+)\s+", command)
+        first = own.group(1).strip('"').split()[0] if own else "0"  # the first of the command's own seeds, or 0
+        command = command.replace(own.group(0), "", 1) if own else command
+        sizes = f"STEPS=300 SEEDS={first} EVAL_FREQ=300 EVAL_EPISODES=1 BEST_EPISODES=1 PROBE_TRIALS=1"
         command = f"{sizes} {command}"
     elif "benchmarks/dict_envs.sh" in command:
         sizes = "SEEDS=0 STEPS=300 EVAL_FREQ=300 ANT_STEPS=300 ANT_EVAL_FREQ=300 EVAL_EPISODES=1 BEST_EPISODES=1"
@@ -133,6 +135,10 @@ def test_tiny_shrinks_sizes_only() -> None:
     scale = 'ALGOS=hiro SEEDS="0 1 2" PARALLEL=1 bash benchmarks/point_at_scale.sh PointPush-v0 results/x'
     assert tiny(scale) == (
         "STEPS=300 SEEDS=0 EVAL_FREQ=300 EVAL_EPISODES=1 BEST_EPISODES=1 PROBE_TRIALS=1 "
+        "ALGOS=hiro PARALLEL=1 bash benchmarks/point_at_scale.sh PointPush-v0 results/x"
+    )
+    assert tiny(scale.replace('"0 1 2"', '"1 2 0"')) == (
+        "STEPS=300 SEEDS=1 EVAL_FREQ=300 EVAL_EPISODES=1 BEST_EPISODES=1 PROBE_TRIALS=1 "
         "ALGOS=hiro PARALLEL=1 bash benchmarks/point_at_scale.sh PointPush-v0 results/x"
     )
 
