@@ -31,24 +31,38 @@ def learning() -> ModuleType:
     return module
 
 
-@pytest.fixture(scope="module")
-def training_episodes() -> ModuleType:
-    """benchmarks/training_episodes.py, loaded as a module."""
-    spec = importlib.util.spec_from_file_location("training_episodes", ROOT / "benchmarks" / "training_episodes.py")
+def _benchmark(name: str) -> ModuleType:
+    """benchmarks/<name>.py, loaded as a module."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+@pytest.fixture(scope="module")
+def training_episodes() -> ModuleType:
+    return _benchmark("training_episodes")
 
 
 @pytest.fixture(scope="module")
 def swap() -> ModuleType:
-    """benchmarks/swap_levels.py, loaded as a module."""
-    spec = importlib.util.spec_from_file_location("swap_levels", ROOT / "benchmarks" / "swap_levels.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return _benchmark("swap_levels")
+
+
+def test_trajectory_figure_draws_a_pushed_block_where_the_episode_left_it() -> None:
+    import gymnasium as gym
+
+    plot = _benchmark("plot_trajectories")
+    env = gym.make("PointPush-v0", evaluate=True)
+    env.reset(seed=0)
+    ((x, y, half_x, half_y),) = plot.block_footprints(env)
+    assert (x, y, half_x, half_y) == pytest.approx((0.0, 4.0, 2.0, 2.0))
+    (block,) = env.unwrapped._blocks
+    env.unwrapped.data.qpos[block.qpos_adr[0]] = 1.5  # the block's x slide: pushed 1.5 to the right
+    ((x, y, _, _),) = plot.block_footprints(env)
+    assert (x, y) == pytest.approx((1.5, 4.0))
+    env.close()
 
 
 def test_every_hiro_row_builds_on_pointmaze(learning: ModuleType) -> None:
