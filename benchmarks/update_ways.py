@@ -141,8 +141,14 @@ def batched_twin_forward(critic: Any) -> Callable[[th.Tensor, th.Tensor], tuple[
     return forward
 
 
-def same_as_sb3s(critic: Any, forward: Callable, batches: list[ReplayBufferSamples], loss: Callable) -> bool:
-    """Whether ``forward`` gives the critic's own values and weight gradients, bit for bit, on the batches."""
+def same_as_sb3s(
+    critic: Any, forward: Callable, batches: list[ReplayBufferSamples], loss: Callable, exact: bool = True
+) -> bool:
+    """Whether ``forward`` gives the critic's own values and weight gradients, bit for bit, on the batches.
+
+    :param exact: bit for bit (as on the AVX-512 VM); ``False``: equal to float32 rounding (``torch.allclose``
+        with rtol 1e-5, atol 1e-6), for CPUs whose batched and separate matmul kernels round differently
+    """
     for data in batches:
         grads = []
         for fn in (critic.forward, forward):
@@ -152,7 +158,8 @@ def same_as_sb3s(critic: Any, forward: Callable, batches: list[ReplayBufferSampl
             grads.append((values, [param.grad.clone() for param in critic.parameters()]))
         critic.zero_grad(set_to_none=True)
         (values_a, grads_a), (values_b, grads_b) = grads
-        if not all(th.equal(a, b) for a, b in zip([*values_a, *grads_a], [*values_b, *grads_b], strict=True)):
+        same = th.equal if exact else lambda a, b: th.allclose(a, b, rtol=1e-5, atol=1e-6)
+        if not all(same(a, b) for a, b in zip([*values_a, *grads_a], [*values_b, *grads_b], strict=True)):
             return False
     return True
 

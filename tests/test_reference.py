@@ -3,7 +3,9 @@ The default path stays bit-identical for a fixed seed: a short training run's ne
 with a reference stored from an earlier version (``tests/data/reference_params.npz``).
 
 Regenerate the reference only where the arithmetic is meant to change, and say so in the commit:
-``python tests/test_reference.py``.
+``python tests/test_reference.py``. torch's CPU kernels round differently by instruction set, so there is
+one reference per CPU capability (``torch.backends.cpu.get_cpu_capability()``): ``reference_params.npz``
+for AVX512, ``reference_params_<capability>.npz`` for others; a CPU without one skips the test.
 """
 
 from __future__ import annotations
@@ -21,7 +23,10 @@ from tiny_env import TinyPointEnv
 
 from sb3_hiro import HIRO
 
-REFERENCE = Path(__file__).parent / "data" / "reference_params.npz"
+CAPABILITY = th.backends.cpu.get_cpu_capability()
+REFERENCE = Path(__file__).parent / "data" / (
+    "reference_params.npz" if CAPABILITY == "AVX512" else f"reference_params_{CAPABILITY}.npz"
+)
 SETTINGS = {
     "sequential": {"overlap_high_level": False},
     "overlapped": {"overlap_high_level": True},
@@ -58,6 +63,8 @@ def reference_run(overlap_high_level: bool) -> dict[str, np.ndarray]:
 
 @pytest.mark.parametrize("setting", list(SETTINGS))
 def test_training_matches_the_stored_reference(setting: str) -> None:
+    if not REFERENCE.exists():
+        pytest.skip(f"no reference stored for this CPU's capability {CAPABILITY} ({REFERENCE.name})")
     stored = np.load(REFERENCE)
     if str(stored["torch_version"]) != th.__version__.split("+")[0]:
         pytest.skip(f"the reference was stored with torch {stored['torch_version']}, this is {th.__version__}")
