@@ -24,8 +24,10 @@ from tiny_env import TinyPointEnv
 from sb3_hiro import HIRO
 
 CAPABILITY = th.backends.cpu.get_cpu_capability()
-REFERENCE = Path(__file__).parent / "data" / (
-    "reference_params.npz" if CAPABILITY == "AVX512" else f"reference_params_{CAPABILITY}.npz"
+REFERENCE = (
+    Path(__file__).parent
+    / "data"
+    / ("reference_params.npz" if CAPABILITY == "AVX512" else f"reference_params_{CAPABILITY}.npz")
 )
 SETTINGS = {
     "sequential": {"overlap_high_level": False},
