@@ -175,7 +175,7 @@ def test_point_pushes_the_block_along_the_normal_of_the_face_it_crosses() -> Non
 
 
 def test_point_collides_as_a_point_and_slips_past_a_block_pushed_part_of_the_way() -> None:
-    # The point has no radius: a block pushed only 0.5 to the right leaves a gap on its left, and the point goes up
+    # The point has no radius: a block pushed only 0.6 to the right leaves a gap on its left, and the point goes up
     # through it to the target (as documented in MazeEnv's docstring).
     env = MazeEnv("point", "push")
     env.reset(seed=0)
