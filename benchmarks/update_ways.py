@@ -149,6 +149,7 @@ def same_as_sb3s(
     :param exact: bit for bit (as on the AVX-512 VM); ``False``: equal to float32 rounding (``torch.allclose``
         with rtol 1e-5, atol 1e-6), for CPUs whose batched and separate matmul kernels round differently
     """
+    same = th.equal if exact else lambda a, b: th.allclose(a, b, rtol=1e-5, atol=1e-6)
     for data in batches:
         grads = []
         for fn in (critic.forward, forward):
@@ -158,7 +159,6 @@ def same_as_sb3s(
             grads.append((values, [param.grad.clone() for param in critic.parameters()]))
         critic.zero_grad(set_to_none=True)
         (values_a, grads_a), (values_b, grads_b) = grads
-        same = th.equal if exact else lambda a, b: th.allclose(a, b, rtol=1e-5, atol=1e-6)
         if not all(same(a, b) for a, b in zip([*values_a, *grads_a], [*values_b, *grads_b], strict=True)):
             return False
     return True

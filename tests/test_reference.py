@@ -1,11 +1,11 @@
 """
 The default path stays bit-identical for a fixed seed: a short training run's networks are compared
-with a reference stored from an earlier version (``tests/data/reference_params.npz``).
+with a reference stored from an earlier version (``tests/data/reference_params_<capability>.npz``).
 
 Regenerate the reference only where the arithmetic is meant to change, and say so in the commit:
 ``python tests/test_reference.py``. torch's CPU kernels round differently by instruction set, so there is
-one reference per CPU capability (``torch.backends.cpu.get_cpu_capability()``): ``reference_params.npz``
-for AVX512, ``reference_params_<capability>.npz`` for others; a CPU without one skips the test.
+one reference per CPU capability (``torch.backends.cpu.get_cpu_capability()``, e.g. AVX512, AVX2); a CPU
+without one skips the test.
 """
 
 from __future__ import annotations
@@ -24,11 +24,7 @@ from tiny_env import TinyPointEnv
 from sb3_hiro import HIRO
 
 CAPABILITY = th.backends.cpu.get_cpu_capability()
-REFERENCE = (
-    Path(__file__).parent
-    / "data"
-    / ("reference_params.npz" if CAPABILITY == "AVX512" else f"reference_params_{CAPABILITY}.npz")
-)
+REFERENCE = Path(__file__).parent / "data" / f"reference_params_{CAPABILITY}.npz"
 SETTINGS = {
     "sequential": {"overlap_high_level": False},
     "overlapped": {"overlap_high_level": True},
