@@ -20,7 +20,8 @@ the process to one core with one torch thread (several seeds sharing a machine):
 ``--sequential-too`` also times HIRO on the release's sequential schedule (``overlap_high_level=False``) in
 each repeat: on one core the background thread has no core of its own. Each HIRO timing also gives
 the mean time of a low-level update on the main thread (``hiro_low_update_ms``), which the
-background high-level job slows where it runs beside it.
+background high-level job slows where it runs beside it. ``--micro-repeats`` and ``--windows`` size the
+micro-benchmarks after the runs (their defaults, 5 and 2000, gave the documented numbers).
 """
 
 from __future__ import annotations
@@ -228,10 +229,10 @@ def correction_dtype_comparison(model: HIRO, batch_size: int = 100, windows: int
     return result
 
 
-def _full_buffers_rss(env_id: str, queue: Any) -> None:
-    """Child process: HIRO with the default buffers, trained a little, then every buffer page written."""
-    model = make_hiro(env_id, 500, 0)
-    model.learn(1000)
+def _full_buffers_rss(env_id: str, warmup: int, queue: Any) -> None:
+    """Child process: HIRO with the default buffers, ``warmup`` steps then as many trained, then every buffer page written."""
+    model = make_hiro(env_id, warmup, 0)
+    model.learn(2 * warmup)
     for buffer in (model.replay_buffer, model.high_replay_buffer):
         for value in vars(buffer).values():
             if isinstance(value, np.ndarray):
@@ -239,13 +240,13 @@ def _full_buffers_rss(env_id: str, queue: Any) -> None:
     queue.put(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
 
 
-def full_buffers_peak_rss(env_id: str) -> float:
-    """Peak RSS (MB) of a HIRO process whose default-size replay buffers are full."""
+def full_buffers_peak_rss(env_id: str, warmup: int = 500) -> float:
+    """Peak RSS (MB) of a HIRO process whose default-size replay buffers are full (trained ``warmup`` steps first)."""
     import multiprocessing
 
     context = multiprocessing.get_context("spawn")
     queue = context.Queue()
-    process = context.Process(target=_full_buffers_rss, args=(env_id, queue))
+    process = context.Process(target=_full_buffers_rss, args=(env_id, warmup, queue))
     process.start()
     rss = queue.get()
     process.join()
@@ -362,9 +363,26 @@ def main() -> None:
         choices=["float32", "bfloat16"],
         help="HIRO's correction_dtype in the timed runs",
     )
+    parser.add_argument(
+        "--micro-repeats",
+        type=int,
+        default=5,
+        help="repeats of each micro-benchmark after the runs (the correction batched and looped, in both dtypes; "
+        "the actor step's blocks); the low-level update alone is timed over 40 times as many updates",
+    )
+    parser.add_argument(
+        "--windows", type=int, default=2000, help="sampled windows on which the bfloat16 and float32 corrections are compared"
+    )
     args = parser.parse_args()
     check_env_id(parser, "--env", args.env)
-    check_positive(parser, steps=args.steps, repeats=args.repeats, threads=args.threads)
+    check_positive(
+        parser,
+        steps=args.steps,
+        repeats=args.repeats,
+        threads=args.threads,
+        micro_repeats=args.micro_repeats,
+        windows=args.windows,
+    )
     if args.warmup < 0:
         parser.error(f"--warmup must be 0 or a positive number of steps, got {args.warmup}")
     if args.one_core:
@@ -430,7 +448,7 @@ def main() -> None:
         for name, ms in breakdown.items():
             writer.writerow([name, round(ms, 3), round(ms / total, 3)])
 
-    flops, ms, gflops = low_update_gflops(model)
+    flops, ms, gflops = low_update_gflops(model, repeats=40 * args.micro_repeats)
     peak = matmul_peak_gflops()
     width = model.policy.actor.mu[2].in_features  # the hidden layers' width
     at_batch = matmul_peak_gflops(width, repeats=200, rows=model.batch_size)
@@ -440,19 +458,20 @@ def main() -> None:
         f"a {model.batch_size} x {width} by {width} x {width} matmul alone, the update's largest, runs at "
         f"{at_batch:.1f} GFLOP/s ({100 * at_batch / peak:.0f}%)"
     )
-    actor_ms = actor_step_comparison(model)
+    actor_ms = actor_step_comparison(model, repeats=args.micro_repeats)
     print("low-level actor loss + backward: " + ", ".join(f"{name} {ms:.2f} ms" for name, ms in actor_ms.items()))
-    batched, looped = correction_loop_ratio(model)
+    batched, looped = correction_loop_ratio(model, repeats=args.micro_repeats)
     print(
         f"correction of a batch of 100 windows: batched {1000 * batched:.1f} ms, loop over candidates "
         f"{1000 * looped:.1f} ms (batched is {looped / batched:.1f}x faster)"
     )
-    dtypes = correction_dtype_comparison(model)
+    dtypes = correction_dtype_comparison(model, windows=args.windows, repeats=args.micro_repeats)
     print(
-        f"correction_dtype='bfloat16': same candidate as float32 on {100 * dtypes['agreement']:.1f}% of 2000 windows; "
+        f"correction_dtype='bfloat16': same candidate as float32 on {100 * dtypes['agreement']:.1f}% of {args.windows} "
+        f"windows; "
         f"a batch of 100 in {dtypes['bfloat16_ms']:.1f} ms (float32 {dtypes['float32_ms']:.1f} ms)"
     )
-    rss = full_buffers_peak_rss(args.env)
+    rss = full_buffers_peak_rss(args.env, warmup=min(500, max(args.warmup, 1)))
     print(f"peak RSS of a HIRO process with full default buffers (200k transitions, 200k windows): {rss:.0f} MB")
 
 

@@ -570,6 +570,8 @@ def test_cli_checks_stop_with_a_usage_error_naming_the_flag(tmp_path, capsys):
         ("probe_low_level.py", ["--trials", "0"], "--trials must be a positive number, got 0"),
         ("swap_levels.py", ["--found", "a.zip", "--lost", "b.zip"], "--found a.zip: no such model file"),
         ("throughput.py", ["--steps", "0"], "--steps must be a positive number, got 0"),
+        ("throughput.py", ["--micro-repeats", "0"], "--micro-repeats must be a positive number, got 0"),
+        ("throughput.py", ["--windows", "-5"], "--windows must be a positive number, got -5"),
         ("env_throughput.py", ["--rounds", "0"], "--rounds must be a positive number, got 0"),
     ],
 )

@@ -89,7 +89,13 @@ def tiny(command: str) -> str:
         command = _set(command, "--probe-trials", "1")
         command = _set(command, "--best-episodes", "1")
     elif "benchmarks/throughput.py" in command:
-        for flag, value in (("--steps", "200"), ("--warmup", "100"), ("--repeats", "1")):
+        for flag, value in (
+            ("--steps", "50"),
+            ("--warmup", "50"),
+            ("--repeats", "1"),
+            ("--micro-repeats", "1"),
+            ("--windows", "100"),
+        ):
             command = _set(command, flag, value)
     elif "benchmarks/update_ways.py" in command:
         for flag, value in (("--updates", "5"), ("--repeats", "1"), ("--warmup", "200")):
