@@ -85,7 +85,7 @@ def hiro_hyperparams(env_id: str) -> dict[str, Any]:
     """The env's entry of the packaged hyperparams/hiro.yml, as HIRO keyword arguments."""
     import yaml
 
-    from sb3_hiro.zoo import DEFAULT_HYPERPARAMS
+    from sb3_hiro.defaults import DEFAULT_HYPERPARAMS
 
     with open(DEFAULT_HYPERPARAMS) as f:
         entry = dict(yaml.safe_load(f)[env_id])
@@ -105,8 +105,8 @@ def make_env(env_id: str, evaluation: bool = False) -> Any:
     import gymnasium as gym
     from gymnasium import spaces
 
+    from sb3_hiro.defaults import accepts_evaluate
     from sb3_hiro.dict_obs import SuccessInfo
-    from sb3_hiro.zoo import accepts_evaluate
 
     env = gym.make(env_id, evaluate=True) if evaluation and accepts_evaluate(env_id) else gym.make(env_id)
     return SuccessInfo(env) if isinstance(env.observation_space, spaces.Dict) else env
@@ -118,7 +118,7 @@ def check_env_argument(parser: argparse.ArgumentParser, env_id: str, algos: list
     import yaml
 
     from sb3_hiro.cli import check_env_id
-    from sb3_hiro.zoo import DEFAULT_HYPERPARAMS
+    from sb3_hiro.defaults import DEFAULT_HYPERPARAMS
 
     check_env_id(parser, "--env", env_id, gym_packages)
     if any(algo not in FLAT for algo in algos):

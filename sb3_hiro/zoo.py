@@ -28,7 +28,6 @@ also logs the any-step success and the final distance (:class:`HIROEvalCallback`
 from __future__ import annotations
 
 import functools
-import inspect
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -39,18 +38,14 @@ import numpy as np
 import optuna
 import rl_zoo3.hyperparams_opt
 import rl_zoo3.utils
-from gymnasium.envs.registration import load_env_creator
 from rl_zoo3.exp_manager import ExperimentManager
 from stable_baselines3.common.callbacks import EvalCallback
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_hiro.defaults import ALGO, DEFAULT_HYPERPARAMS, accepts_evaluate
 from sb3_hiro.goals import GoalSpec
 from sb3_hiro.hiro import HIRO
 
-#: rl-zoo3's name of the algorithm
-ALGO = "hiro"
-#: the packaged hyperparameters (one entry per registered task), rl-zoo3's default ``-conf`` for ``--algo hiro``
-DEFAULT_HYPERPARAMS = Path(__file__).parent / "hyperparams" / f"{ALGO}.yml"
 #: goal presets searched by the Optuna sampler
 GOAL_SPACES = ("xy", "full")
 
@@ -135,16 +130,6 @@ def sample_hiro_params(trial: optuna.Trial, n_actions: int, n_envs: int, additio
 
 
 # ---------------------------------------------------------------------- rl-zoo3's experiment manager
-def accepts_evaluate(env_id: str) -> bool:
-    """Whether the registered env ``env_id`` takes the ``evaluate`` keyword (the paper's evaluation target)."""
-    entry_point = gym.spec(env_id).entry_point
-    creator = load_env_creator(entry_point) if isinstance(entry_point, str) else entry_point
-    try:
-        return "evaluate" in inspect.signature(creator).parameters  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        return False
-
-
 def default_storage(log_folder: str) -> str:
     """The embedded Optuna storage: an SQLite file in the log folder (30 s lock timeout, for several workers)."""
     path = Path(log_folder, ALGO, "optuna.db").absolute()
