@@ -302,6 +302,19 @@ def test_non_editable_install_ships_hyperparams(tmp_path: Path) -> None:
     assert Path(path).is_relative_to(target) and found == "True"
 
 
+def test_defaults_serve_the_zoo_facts_without_importing_rl_zoo3() -> None:
+    """learning.py's processes take the hyperparams path and the evaluate check from sb3_hiro.defaults, which
+    must stay free of rl-zoo3 (its import, with Optuna's plotting and matplotlib, costs seconds per process)."""
+    from sb3_hiro import defaults
+
+    assert zoo.DEFAULT_HYPERPARAMS == defaults.DEFAULT_HYPERPARAMS and zoo.accepts_evaluate is defaults.accepts_evaluate
+    assert defaults.accepts_evaluate("PointMaze-v0") and not defaults.accepts_evaluate("Pendulum-v1")
+    probe = "import sys, sb3_hiro.defaults; print(sorted(m for m in sys.modules if m.split('.')[0] in ('rl_zoo3', 'optuna')))"
+    result = subprocess.run([sys.executable, "-c", probe], env=SUBPROCESS_ENV, capture_output=True, text=True)
+    check(result)
+    assert result.stdout.strip().splitlines()[-1] == "[]"
+
+
 def test_eval_callback_logs_any_step_success_and_final_distance() -> None:
     from stable_baselines3.common.logger import configure
 
