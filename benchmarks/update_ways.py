@@ -146,7 +146,7 @@ def same_as_sb3s(
 ) -> bool:
     """Whether ``forward`` gives the critic's own values and weight gradients, bit for bit, on the batches.
 
-    :param exact: bit for bit (as on the AVX-512 VM); ``False``: equal to float32 rounding (``torch.allclose``
+    :param exact: bit for bit (as on the Intel AVX-512 VM); ``False``: equal to float32 rounding (``torch.allclose``
         with rtol 1e-5, atol 1e-6), for CPUs whose batched and separate matmul kernels round differently
     """
     same = th.equal if exact else lambda a, b: th.allclose(a, b, rtol=1e-5, atol=1e-6)

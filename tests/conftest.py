@@ -3,7 +3,7 @@ import sys
 
 import torch
 
-# make tests/tiny_env.py importable as `tiny_env`
+# make the tests' helper modules (tests/tiny_env.py, tests/cpu_kind.py) importable
 sys.path.insert(0, os.path.dirname(__file__))
 os.environ.setdefault("MUJOCO_GL", "egl")
 

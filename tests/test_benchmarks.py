@@ -389,9 +389,12 @@ def test_update_ways_batched_twin_critics_and_matmul_count(ways: ModuleType) -> 
     before = {key: value.clone() for key, value in policy.state_dict().items()}
     forward = ways.batched_twin_forward(policy.critic)
     assert all(th.equal(value, before[key]) for key, value in policy.state_dict().items())  # only the storage moved
-    # bit for bit where torch's CPU kernels are AVX-512 ones; other kernels (AVX2) round the batched and the separate
-    # matmuls differently, and the two agree to float32 rounding
-    exact = th.backends.cpu.get_cpu_capability() == "AVX512"
+    # bit for bit on the kind of CPU where that was measured (MKL's AVX-512 kernels on an Intel CPU); MKL's kernels on
+    # AMD EPYCs (AVX2 and AVX-512 alike) round the batched and the separate matmuls differently, and the two agree
+    # to float32 rounding there and on any other CPU
+    from cpu_kind import cpu_kind
+
+    exact = cpu_kind() == "GenuineIntel_AVX512"
     assert ways.same_as_sb3s(policy.critic, forward, batches, F.smooth_l1_loss, exact=exact)
 
     # the update on two threads: sb3_hiro's, bit for bit (losses, weights, optimiser states)

@@ -1,11 +1,14 @@
 """
 The default path stays bit-identical for a fixed seed: a short training run's networks are compared
-with a reference stored from an earlier version (``tests/data/reference_params_<capability>.npz``).
+with a reference stored from an earlier version (``tests/data/reference_params_<cpu kind>.npz``).
 
-Regenerate the reference only where the arithmetic is meant to change, and say so in the commit:
-``python tests/test_reference.py``. torch's CPU kernels round differently by instruction set, so there is
-one reference per CPU capability (``torch.backends.cpu.get_cpu_capability()``, e.g. AVX512, AVX2); a CPU
-without one skips the test.
+Regenerate the references only where the arithmetic is meant to change, and say so in the commit:
+``python tests/test_reference.py`` on each kind of CPU. torch's CPU kernels round differently by
+instruction set and, through MKL, by vendor, so there is one reference per kind of CPU
+(``cpu_kind.cpu_kind()``, e.g. ``GenuineIntel_AVX512``, ``AuthenticAMD_AVX2``), compared bit for bit. A
+CPU of another kind is compared with the stored reference nearest to its run, to float32 rounding
+(kernels that round differently move these weights by at most about 3e-7 over the run; any change of
+what is computed moves them by orders of magnitude more), so a change of behaviour fails there too.
 """
 
 from __future__ import annotations
@@ -19,12 +22,14 @@ import torch as th
 from stable_baselines3.common.env_util import make_vec_env
 
 sys.path.insert(0, str(Path(__file__).parent))
+from cpu_kind import cpu_kind
 from tiny_env import TinyPointEnv
 
 from sb3_hiro import HIRO
 
-CAPABILITY = th.backends.cpu.get_cpu_capability()
-REFERENCE = Path(__file__).parent / "data" / f"reference_params_{CAPABILITY}.npz"
+DATA = Path(__file__).parent / "data"
+KIND = cpu_kind()
+REFERENCE = DATA / f"reference_params_{KIND}.npz"
 SETTINGS = {
     "sequential": {"overlap_high_level": False},
     "overlapped": {"overlap_high_level": True},
@@ -59,22 +64,35 @@ def reference_run(overlap_high_level: bool) -> dict[str, np.ndarray]:
     return params
 
 
+def _largest_difference(params: dict[str, np.ndarray], stored: np.lib.npyio.NpzFile, setting: str) -> float:
+    return max(float(np.max(np.abs(value - stored[f"{setting}/{key}"]))) for key, value in params.items())
+
+
 @pytest.mark.parametrize("setting", list(SETTINGS))
 def test_training_matches_the_stored_reference(setting: str) -> None:
-    if not REFERENCE.exists():
-        pytest.skip(f"no reference stored for this CPU's capability {CAPABILITY} ({REFERENCE.name})")
-    stored = np.load(REFERENCE)
-    if str(stored["torch_version"]) != th.__version__.split("+")[0]:
-        pytest.skip(f"the reference was stored with torch {stored['torch_version']}, this is {th.__version__}")
+    torch_version = th.__version__.split("+")[0]
+    references = {path.name: np.load(path) for path in sorted(DATA.glob("reference_params_*.npz"))}
+    references = {name: stored for name, stored in references.items() if str(stored["torch_version"]) == torch_version}
+    if not references:
+        pytest.skip(f"no reference stored with this torch ({torch_version}) in {DATA}")
     params = reference_run(**SETTINGS[setting])
+    if REFERENCE.name in references:  # this kind of CPU's own: bit for bit
+        stored = references[REFERENCE.name]
+        for key, value in params.items():
+            np.testing.assert_array_equal(value, stored[f"{setting}/{key}"], err_msg=f"{key} ({REFERENCE.name})")
+        return
+    # another kind of CPU: the nearest reference, to float32 rounding
+    name = min(references, key=lambda name: _largest_difference(params, references[name], setting))
     for key, value in params.items():
-        np.testing.assert_array_equal(value, stored[f"{setting}/{key}"], err_msg=key)
+        np.testing.assert_allclose(
+            value, references[name][f"{setting}/{key}"], rtol=1e-4, atol=1e-5, err_msg=f"{key} ({name}; CPU {KIND})"
+        )
 
 
 if __name__ == "__main__":
-    arrays: dict[str, np.ndarray] = {"torch_version": np.array(th.__version__.split("+")[0])}
+    arrays: dict[str, np.ndarray] = {"torch_version": np.array(th.__version__.split("+")[0]), "cpu_kind": np.array(KIND)}
     for name, kwargs in SETTINGS.items():
         arrays |= {f"{name}/{key}": value for key, value in reference_run(**kwargs).items()}
-    REFERENCE.parent.mkdir(parents=True, exist_ok=True)
+    DATA.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(REFERENCE, **arrays)
     print(f"wrote {REFERENCE} ({len(arrays)} arrays)")
