@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -34,10 +35,14 @@ SETTINGS = {
     "sequential": {"overlap_high_level": False},
     "overlapped": {"overlap_high_level": True},
 }
+RTOL, ATOL = 1e-4, 1e-5  # float32 rounding of other kernels, accumulated over the run
 
 
-def reference_run(overlap_high_level: bool) -> dict[str, np.ndarray]:
-    """400 steps of HIRO on TinyPointEnv, seed 0, one torch thread: every parameter of both levels."""
+def reference_run(overlap_high_level: bool, **kwargs: Any) -> dict[str, np.ndarray]:
+    """400 steps of HIRO on TinyPointEnv, seed 0, one torch thread: every parameter of both levels.
+
+    :param kwargs: HIRO arguments other than the reference's (for the test that a change is caught)
+    """
     threads = th.get_num_threads()
     th.set_num_threads(1)
     try:
@@ -53,6 +58,7 @@ def reference_run(overlap_high_level: bool) -> dict[str, np.ndarray]:
             high_buffer_size=500,
             overlap_high_level=overlap_high_level,
             device="cpu",
+            **kwargs,
         )
         model.learn(400)
     finally:
@@ -68,13 +74,18 @@ def _largest_difference(params: dict[str, np.ndarray], stored: np.lib.npyio.NpzF
     return max(float(np.max(np.abs(value - stored[f"{setting}/{key}"]))) for key, value in params.items())
 
 
-@pytest.mark.parametrize("setting", list(SETTINGS))
-def test_training_matches_the_stored_reference(setting: str) -> None:
+def _references() -> dict[str, np.lib.npyio.NpzFile]:
+    """The stored references of this torch version, by file name."""
     torch_version = th.__version__.split("+")[0]
     references = {path.name: np.load(path) for path in sorted(DATA.glob("reference_params_*.npz"))}
-    references = {name: stored for name, stored in references.items() if str(stored["torch_version"]) == torch_version}
+    return {name: stored for name, stored in references.items() if str(stored["torch_version"]) == torch_version}
+
+
+@pytest.mark.parametrize("setting", list(SETTINGS))
+def test_training_matches_the_stored_reference(setting: str) -> None:
+    references = _references()
     if not references:
-        pytest.skip(f"no reference stored with this torch ({torch_version}) in {DATA}")
+        pytest.skip(f"no reference stored with this torch ({th.__version__}) in {DATA}")
     params = reference_run(**SETTINGS[setting])
     if REFERENCE.name in references:  # this kind of CPU's own: bit for bit
         stored = references[REFERENCE.name]
@@ -85,8 +96,23 @@ def test_training_matches_the_stored_reference(setting: str) -> None:
     name = min(references, key=lambda name: _largest_difference(params, references[name], setting))
     for key, value in params.items():
         np.testing.assert_allclose(
-            value, references[name][f"{setting}/{key}"], rtol=1e-4, atol=1e-5, err_msg=f"{key} ({name}; CPU {KIND})"
+            value, references[name][f"{setting}/{key}"], rtol=RTOL, atol=ATOL, err_msg=f"{key} ({name}; CPU {KIND})"
         )
+
+
+def test_the_tolerance_holds_the_kinds_of_cpu_and_catches_a_change() -> None:
+    """The stored references of different kinds of CPU agree within the tolerance; a small change of what is
+    computed (tau 0.005 -> 0.0051) does not."""
+    references = _references()
+    if not references:
+        pytest.skip(f"no reference stored with this torch ({th.__version__}) in {DATA}")
+    first, *others = references.values()
+    for stored in others:
+        for key in first.files:
+            if "/" in key:
+                np.testing.assert_allclose(stored[key], first[key], rtol=RTOL, atol=ATOL, err_msg=key)
+    changed = reference_run(overlap_high_level=False, tau=0.0051)
+    assert _largest_difference(changed, first, "sequential") > 100 * ATOL
 
 
 if __name__ == "__main__":
