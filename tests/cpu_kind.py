@@ -21,8 +21,8 @@ def cpu_vendor() -> str:
 def cpu_kind() -> str:
     """
     ``<vendor>_<capability>``, e.g. ``GenuineIntel_AVX512``, ``AuthenticAMD_AVX2``: torch's CPU capability
-    (``torch.backends.cpu.get_cpu_capability()``) alone does not fix the rounding, because MKL picks its
-    matmul kernels by vendor too (an AMD EPYC with AVX-512 rounds as one with AVX2, not as an Intel CPU
-    with AVX-512).
+    (``torch.backends.cpu.get_cpu_capability()``) alone does not fix the rounding. Measured: an AMD EPYC
+    with AVX-512 rounds as one with AVX2, not as an Intel CPU with AVX-512 (the likely cause: MKL picks
+    its matmul kernels by vendor too).
     """
     return f"{cpu_vendor()}_{th.backends.cpu.get_cpu_capability()}"
