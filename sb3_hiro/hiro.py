@@ -425,6 +425,21 @@ class HIRO(OffPolicyAlgorithm):
             self._setup_model()
 
     # ------------------------------------------------------------------ set-up
+    def _get_policy_from_name(self, policy_name: str) -> type[BasePolicy]:
+        if policy_name not in self.policy_aliases:
+            raise ValueError(
+                f"Unknown policy {policy_name!r} for HIRO: `policy` must be one of {list(self.policy_aliases)} "
+                "or a subclass of stable_baselines3's TD3Policy"
+            )
+        return self.policy_aliases[policy_name]
+
+    def _check_policy_class(self) -> None:
+        if not (isinstance(self.policy_class, type) and issubclass(self.policy_class, TD3Policy)):
+            raise TypeError(
+                f"`policy` must be one of {list(self.policy_aliases)} or a subclass of stable_baselines3's TD3Policy "
+                f"(HIRO's two levels are TD3 policies), got {self.policy_class!r}"
+            )
+
     def _check_arguments(self) -> None:
         if not isinstance(self.action_space, spaces.Box):
             raise ValueError(
@@ -596,6 +611,7 @@ class HIRO(OffPolicyAlgorithm):
         return dataclasses.replace(spec, goal_half_range=tuple(float(v) for v in half_range))
 
     def _setup_model(self) -> None:
+        self._check_policy_class()
         self._check_arguments()
         self._dict_layout = DictLayout(self.observation_space) if isinstance(self.observation_space, spaces.Dict) else None
         if self._dict_layout is not None and self._obs_normalizer() is not None:

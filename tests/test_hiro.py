@@ -7,6 +7,8 @@ from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
+from stable_baselines3.sac.policies import SACPolicy
+from stable_baselines3.td3.policies import TD3Policy
 from tiny_env import TinyPointEnv
 
 from sb3_hiro import HIRO
@@ -299,6 +301,17 @@ class UnboundedNoDefaultsEnv(gym.Env):
 def test_bad_input_gets_a_clear_error(env, kwargs, match):
     with pytest.raises(ValueError, match=match):
         HIRO("MlpPolicy", env, **kwargs)
+
+
+@pytest.mark.parametrize(
+    "policy, error",
+    [("CnnPolicy", ValueError), (SACPolicy, TypeError), (th.nn.Linear, TypeError), (3, TypeError)],
+)
+def test_a_policy_that_is_not_td3s_is_a_clear_error(policy, error):
+    allowed = r"`policy` must be one of \['MlpPolicy', 'MultiInputPolicy'\] or a subclass of stable_baselines3's TD3Policy"
+    with pytest.raises(error, match=allowed):
+        HIRO(policy, TinyPointEnv())
+    assert isinstance(HIRO(TD3Policy, TinyPointEnv()).policy, TD3Policy)
 
 
 def test_edge_values_that_are_allowed():
