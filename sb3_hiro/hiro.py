@@ -1346,6 +1346,9 @@ class HIRO(OffPolicyAlgorithm):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfHIRO:
+        number = isinstance(total_timesteps, (int, float, np.integer, np.floating)) and not isinstance(total_timesteps, bool)
+        if not (number and np.isfinite(total_timesteps) and total_timesteps >= 0):
+            raise ValueError(f"`total_timesteps` must be a finite number >= 0 (e.g. 1e7), got {total_timesteps!r}")
         single_thread = self.overlap_high_level and self.device.type == "cpu"
         n_threads = th.get_num_threads()
         if single_thread:

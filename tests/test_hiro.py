@@ -314,6 +314,16 @@ def test_a_policy_that_is_not_td3s_is_a_clear_error(policy, error):
     assert isinstance(HIRO(TD3Policy, TinyPointEnv()).policy, TD3Policy)
 
 
+@pytest.mark.parametrize("total_timesteps", [-5, "abc", float("nan"), float("inf"), True, None])
+def test_learn_with_bad_total_timesteps_is_a_clear_error(total_timesteps):
+    model = HIRO("MlpPolicy", TinyPointEnv(), learning_starts=10, policy_kwargs={"net_arch": [8]})
+    with pytest.raises(ValueError, match=r"`total_timesteps` must be a finite number >= 0 \(e.g. 1e7\), got "):
+        model.learn(total_timesteps)
+    assert model.num_timesteps == 0
+    model.learn(np.int64(20)).learn(2e1, reset_num_timesteps=False)  # numpy and float step counts, as in 1e7
+    assert model.num_timesteps == 40
+
+
 def test_edge_values_that_are_allowed():
     # -1 gradient steps (as many as env steps), a whole float warm-up (rl-zoo YAML's !!float), tau 1, gamma 0 or 1,
     # a learning-rate schedule and 0 random correction candidates (the original goal and the achieved change only)
