@@ -35,6 +35,14 @@ def is_real(value: object) -> bool:
     )
 
 
+def non_finite_action_message(action: np.ndarray) -> str:
+    """The error of an action with a NaN or an infinite entry, which would otherwise corrupt the simulation.
+
+    :param action: The action given to ``step``.
+    """
+    return f"action={np.asarray(action).tolist()} has a non-finite entry (NaN or inf); actions must be finite numbers"
+
+
 class Agent:
     """Base class of the agents.
 
@@ -163,6 +171,8 @@ class AntAgent(Agent):
 
     def step(self, model: mujoco.MjModel, data: mujoco.MjData, action: np.ndarray, blocked: CollisionCheck) -> None:
         # Walls stop the ant physically; ``blocked`` is not needed.
+        if not np.isfinite(action).all():
+            raise ValueError(non_finite_action_message(action))
         data.ctrl[:] = action
         mujoco.mj_step(model, data, nstep=self.frame_skip)
 
@@ -219,8 +229,11 @@ class PointAgent(Agent):
     def step(self, model: mujoco.MjModel, data: mujoco.MjData, action: np.ndarray, blocked: CollisionCheck) -> None:
         qpos = data.qpos
         x, y, yaw = float(qpos[0]), float(qpos[1]), float(qpos[2])
-        speed = self.SPEED_SCALE * min(max(float(action[0]), -1.0), 1.0)
-        turn = min(max(float(action[1]), -0.25), 0.25)
+        forward, rotation = float(action[0]), float(action[1])
+        if not (math.isfinite(forward) and math.isfinite(rotation)):
+            raise ValueError(non_finite_action_message(action))
+        speed = self.SPEED_SCALE * min(max(forward, -1.0), 1.0)
+        turn = min(max(rotation, -0.25), 0.25)
         new_yaw = yaw + turn
         new_x = min(max(x + speed * math.cos(new_yaw), -100.0), 100.0)
         new_y = min(max(y + speed * math.sin(new_yaw), -100.0), 100.0)

@@ -205,6 +205,20 @@ class HIROMujocoEnv(MujocoEnv):
         # Markers are moved through model.site_pos: MuJoCo must not treat them as sitting on their body's frame.
         self.model.site_sameframe[:] = 0
 
+    def _check_action(self, action: np.ndarray) -> None:
+        """Raise a clear error for an action that is not of the action space's shape.
+
+        ``data.ctrl[:] = action`` would broadcast a scalar or a one-entry array over all of the ant's motors, and the
+        point reads only an action's first two entries: either way another action than the one given would run.
+
+        :param action: The action given to ``step``.
+        """
+        if np.shape(action) != self.action_space.shape:
+            raise ValueError(
+                f"action of shape {np.shape(action)} for an action space of shape {self.action_space.shape} "
+                f"({self.action_space})"
+            )
+
     @property
     def hiro_goal_spec(self) -> dict[str, Any]:
         """The goal space the HIRO high level uses on this env (read by ``sb3_hiro.HIRO``).

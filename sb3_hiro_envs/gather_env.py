@@ -279,6 +279,7 @@ class GatherEnv(HIROMujocoEnv):
         return not (low <= z <= high and np.isfinite(self.data.qpos).all() and np.isfinite(self.data.qvel).all())
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        self._check_action(action)
         self.agent.step(self.model, self.data, action, self._blocked)
         self._t += 1
         if self._fallen():

@@ -361,6 +361,7 @@ class MazeEnv(HIROMujocoEnv):
         return info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        self._check_action(action)
         self.agent.step(self.model, self.data, action, self._blocked)
         self._t += 1
         info = self._get_info()

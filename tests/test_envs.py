@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import sys
 import warnings
 
@@ -389,6 +390,26 @@ def test_bad_gather_and_subgoal_input_gets_a_clear_error() -> None:
     env = MazeEnv()
     with pytest.raises(ValueError, match="position="):
         env.set_subgoal(np.zeros(4))
+
+
+@pytest.mark.parametrize("env_id", BASE_IDS)
+def test_an_action_of_another_shape_or_not_finite_is_a_clear_error(env_id: str) -> None:
+    env = gym.make(env_id).unwrapped
+    env.reset(seed=0)
+    n = env.action_space.shape[0]
+    qpos = env.data.qpos.copy()
+    for action in (np.zeros(n + 3), np.zeros(1), 0.0, np.zeros((1, n))):
+        message = rf"action of shape {re.escape(str(np.shape(action)))} for an action space of shape \({n},\)"
+        with pytest.raises(ValueError, match=message):
+            env.step(action)
+    for bad in (np.nan, np.inf):
+        action = np.zeros(n)
+        action[-1] = bad
+        with pytest.raises(ValueError, match=r"has a non-finite entry \(NaN or inf\); actions must be finite"):
+            env.step(action)
+    np.testing.assert_array_equal(env.data.qpos, qpos)  # nothing was simulated
+    env.step(np.zeros(n, dtype=np.float32))
+    env.step([0.0] * n)
 
 
 def test_construction_is_fast() -> None:
