@@ -202,8 +202,24 @@ class HierarchicalReplayBuffer(ReplayBuffer):
         :param env: VecNormalize env to normalise observations and rewards with (optional)
         :return: the windows as tensors on the buffer's device
         """
+        self._check_not_empty()
         upper_bound = self.buffer_size if self.full else self.pos
         return self._get_windows(np.random.randint(0, upper_bound, size=batch_size), env)
+
+    def sample(self, batch_size: int, env: VecNormalize | None = None) -> ReplayBufferSamples:
+        """
+        Sample windows uniformly, with their goals corrected for the current low-level actor (:meth:`relabel`).
+
+        :param batch_size: number of windows
+        :param env: VecNormalize env to normalise observations and rewards with (optional)
+        :return: SB3 ``ReplayBufferSamples`` whose ``actions`` are the corrected goals, scaled to [-1, 1]
+        """
+        self._check_not_empty()
+        return super().sample(batch_size, env)
+
+    def _check_not_empty(self) -> None:
+        if self.size() == 0:
+            raise ValueError("Cannot sample from an empty HierarchicalReplayBuffer: add() at least one window first")
 
     def _get_windows(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> WindowSamples:
         raw_window_obs = self.window_observations[batch_inds]

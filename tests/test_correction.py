@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 import torch as th
 
 from sb3_hiro import candidate_log_probs, correction_candidates, off_policy_correction
@@ -122,6 +123,9 @@ def test_buffer_wraps_around_and_samples_corrected_goals_in_range():
             window_lengths=np.full(k, 3),
         )
 
+    for sample in (buf.sample, buf.sample_windows):
+        with pytest.raises(ValueError, match="Cannot sample from an empty HierarchicalReplayBuffer"):
+            sample(4)
     add(3, 0)
     assert buf.size() == 3 and buf.pos == 3 and not buf.full
     add(4, 3)  # 7 windows into 5 slots: the oldest two are overwritten
