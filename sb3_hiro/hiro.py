@@ -440,6 +440,15 @@ class HIRO(OffPolicyAlgorithm):
                 f"(HIRO's two levels are TD3 policies), got {self.policy_class!r}"
             )
 
+    def _check_train_freq(self) -> None:
+        # SB3 collects ``frequency`` steps or episodes per rollout: 0 (or less) would collect none, and learn() hang
+        frequency = self.train_freq[0] if isinstance(self.train_freq, (tuple, list)) and self.train_freq else self.train_freq
+        if not _is_number(frequency, integer=True) or frequency < 1:
+            raise ValueError(
+                "`train_freq` must be a positive integer or a (positive integer, 'step' or 'episode') tuple, "
+                f"got {self.train_freq!r}"
+            )
+
     def _check_arguments(self) -> None:
         if not isinstance(self.action_space, spaces.Box):
             raise ValueError(
@@ -612,6 +621,7 @@ class HIRO(OffPolicyAlgorithm):
 
     def _setup_model(self) -> None:
         self._check_policy_class()
+        self._check_train_freq()
         self._check_arguments()
         self._dict_layout = DictLayout(self.observation_space) if isinstance(self.observation_space, spaces.Dict) else None
         if self._dict_layout is not None and self._obs_normalizer() is not None:
@@ -1346,8 +1356,7 @@ class HIRO(OffPolicyAlgorithm):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfHIRO:
-        number = isinstance(total_timesteps, (int, float, np.integer, np.floating)) and not isinstance(total_timesteps, bool)
-        if not (number and np.isfinite(total_timesteps) and total_timesteps >= 0):
+        if not _is_number(total_timesteps) or total_timesteps < 0:
             raise ValueError(f"`total_timesteps` must be a finite number >= 0 (e.g. 1e7), got {total_timesteps!r}")
         single_thread = self.overlap_high_level and self.device.type == "cpu"
         n_threads = th.get_num_threads()
