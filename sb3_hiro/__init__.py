@@ -10,7 +10,7 @@ from sb3_hiro.buffers import HierarchicalReplayBuffer
 from sb3_hiro.correction import candidate_log_probs, correction_candidates, off_policy_correction
 from sb3_hiro.goals import GoalSpec, LowLevelInput, goal_transition, intrinsic_reward
 from sb3_hiro.hiro import HIRO
-from sb3_hiro.policies import MlpPolicy
+from sb3_hiro.policies import MlpPolicy, MultiInputPolicy
 from sb3_hiro.version import __version__
 
 __all__ = [
@@ -19,6 +19,7 @@ __all__ = [
     "HierarchicalReplayBuffer",
     "LowLevelInput",
     "MlpPolicy",
+    "MultiInputPolicy",
     "__version__",
     "candidate_log_probs",
     "correction_candidates",

@@ -317,6 +317,13 @@ def test_a_policy_that_is_not_td3s_is_a_clear_error(policy, error):
     assert isinstance(HIRO(TD3Policy, TinyPointEnv()).policy, TD3Policy)
 
 
+def test_policy_aliases_are_exported_as_in_sb3():
+    import sb3_hiro
+
+    assert HIRO.policy_aliases == {"MlpPolicy": sb3_hiro.MlpPolicy, "MultiInputPolicy": sb3_hiro.MultiInputPolicy}
+    assert all(issubclass(policy, TD3Policy) for policy in HIRO.policy_aliases.values())
+
+
 @pytest.mark.parametrize("total_timesteps", [-5, "abc", float("nan"), float("inf"), True, None])
 def test_learn_with_bad_total_timesteps_is_a_clear_error(total_timesteps):
     model = HIRO("MlpPolicy", TinyPointEnv(), learning_starts=10, policy_kwargs={"net_arch": [8]})
