@@ -213,10 +213,10 @@ class HIROMujocoEnv(MujocoEnv):
 
         :param action: The action given to ``step``.
         """
-        if np.shape(action) != self.action_space.shape:
+        shape = action.shape if isinstance(action, np.ndarray) else np.shape(action)  # np.shape: 0.3 us more a step
+        if shape != self.action_space.shape:
             raise ValueError(
-                f"action of shape {np.shape(action)} for an action space of shape {self.action_space.shape} "
-                f"({self.action_space})"
+                f"action of shape {shape} for an action space of shape {self.action_space.shape} ({self.action_space})"
             )
 
     @property
