@@ -36,7 +36,10 @@ def is_real(value: object) -> bool:
 
 
 def non_finite_action_message(action: np.ndarray) -> str:
-    """The error of an action with a NaN or an infinite entry, which would otherwise corrupt the simulation.
+    """The error of an action with a NaN or an infinite entry.
+
+    Without it MuJoCo would only print a warning and step the ant with that control ignored (another action
+    than the one given), and the point's move would fail in its collision check with an unrelated error.
 
     :param action: The action given to ``step``.
     """
