@@ -25,7 +25,9 @@ algorithm: the final evaluation, seeds successful at some evaluation, the best e
 ``--checkpoint`` saves each run's model and replay buffers in ``checkpoints/`` at every evaluation
 (and keeps the model of each evaluation, ``<algo>_seed<k>_step<N>.zip``), and the same command
 with ``--resume`` goes on from there (the rows after the checkpoint are dropped; the episode
-running at the checkpoint is cut short)::
+running at the checkpoint is cut short, and loading seeds the random streams again from the run's
+seed, so past a resume a run repeats another resume of the same checkpoint, not the run that was
+never stopped)::
 
     python benchmarks/learning.py --env AntMaze-v0 --algos hiro --seeds 0 --steps 1000000 \\
         --eval-freq 50000 --eval-episodes 5 --checkpoint --resume --out results/antmaze
@@ -250,7 +252,9 @@ def run(
         (``<row>_seed<k>.zip`` and ``<row>_seed<k>_replay_buffer.pkl``, the latest only), and keep a copy of
         the model of every evaluation (``<row>_seed<k>_step<N>.zip``)
     :param resume: continue from the run's checkpoint when there is one (its CSV rows up to the checkpoint
-        are kept; the episode running at the checkpoint is cut short, as after any ``load``)
+        are kept; the episode running at the checkpoint is cut short and the random streams start again
+        from the seed, as after any ``load``: the rows that follow repeat another resume of the same checkpoint,
+        not the uninterrupted run's)
     :param best_episodes: the model of the run's best evaluation (highest final-step success, then
         smallest final distance; the earliest of equals) is kept as ``models/<row>_seed<k>_best.zip``
         and re-evaluated at the end on this many fresh episodes, into ``best/<row>_seed<k>.csv``

@@ -158,6 +158,36 @@ def test_resume_refuses_a_checkpoint_of_other_settings(learning: ModuleType, tmp
     assert Path(path).read_text().count("\n") == 3  # header, 100, 200
 
 
+def test_a_resume_repeats_another_resume_of_the_same_checkpoint(learning: ModuleType, tmp_path: Path) -> None:
+    """
+    Past a resume, a run is not the uninterrupted one (``load`` seeds the random streams again from the
+    run's seed and the running episode is cut short), but it is reproducible: two resumes of one
+    checkpoint train the same model and write the same rows (all but the wall time).
+    """
+    import csv
+    import shutil
+
+    args = ("hiro", "PointMaze-v0", 0)
+    settings = {"learning_starts": 50}  # so that the stretch after the checkpoint trains
+    first, second = tmp_path / "first", tmp_path / "second"
+    options = {"probe_trials": 2, "checkpoint": True, "best_episodes": 0}
+    learning.run(*args, 200, 100, 1, str(first), settings, **options)
+    shutil.copytree(first, second)
+    rows = []
+    for out in (first, second):
+        path = learning.run(*args, 300, 100, 1, str(out), settings, resume=True, **options)
+        with open(path) as f:
+            rows.append([{key: value for key, value in row.items() if key != "wall_s"} for row in csv.DictReader(f)])
+    assert [int(row["step"]) for row in rows[0]] == [100, 200, 300]
+    assert rows[0] == rows[1]
+    models = [HIRO.load(out / "checkpoints" / "hiro_seed0.zip") for out in (first, second)]
+    assert models[0].num_timesteps == models[1].num_timesteps == 300
+    for a, b in zip(models[0].get_parameters().values(), models[1].get_parameters().values(), strict=True):
+        for key in a:
+            if isinstance(a[key], th.Tensor):
+                assert th.equal(a[key], b[key]), key
+
+
 def test_same_setting_compares_arrays_and_plain_values(learning: ModuleType) -> None:
     assert learning._same_setting([0.3, 0.075], np.array([0.3, 0.075]))
     assert not learning._same_setting([0.3, 0.075], np.array([0.3, 0.07]))
