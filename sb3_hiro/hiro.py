@@ -582,6 +582,12 @@ class HIRO(OffPolicyAlgorithm):
 
     def _resolve_goal_spec(self) -> GoalSpec:
         spec = self.goal_spec
+        if spec is not None and not isinstance(spec, (GoalSpec, Mapping)):
+            raise TypeError(
+                f"goal_spec={spec!r} must be a sb3_hiro.GoalSpec, a dict (e.g. {{'goal_indices': [0, 1], "
+                "'goal_half_range': [10.0, 10.0]}) or None (the env's published defaults), "
+                f"not a {type(spec).__name__}" + ("; a preset's name goes to goal_space=..." if isinstance(spec, str) else "")
+            )
         if self._dict_layout is not None:
             spec = self._resolve_dict_goal_spec()
         elif isinstance(spec, GoalSpec):

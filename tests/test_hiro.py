@@ -218,6 +218,14 @@ def test_explicit_goal_spec_and_presets():
     assert model.low_observation_space.shape == (2 + 1,)
 
 
+@pytest.mark.parametrize("spec", [[0, 1], (0, 1), "xy", 0])
+def test_a_goal_spec_that_is_not_a_spec_or_dict_is_refused(spec):
+    """A list of dims (a natural slip for ``goal_spec={'goal_indices': [0, 1], ...}``) is named, not read as dict keys."""
+    env = make_vec_env(TinyPointEnv, n_envs=1)
+    with pytest.raises(TypeError, match=rf"goal_spec=.* must be a sb3_hiro.GoalSpec, a dict .* not a {type(spec).__name__}"):
+        HIRO("MlpPolicy", env, goal_spec=spec, **SMALL)
+
+
 def test_goal_half_range_overrides_the_spec_and_survives_save_load(tmp_path):
     default = make_model().goal_action_space
     model = make_model(goal_half_range=0.5)
