@@ -1019,16 +1019,24 @@ class HIRO(OffPolicyAlgorithm):
             subgoals = np.zeros((n, self._goal_dim), dtype=np.float32)
             steps = np.zeros(n, dtype=np.int64)
         else:
-            subgoals, steps = np.array(state[0], dtype=np.float32), np.array(state[1], dtype=np.int64)
+            expected = f"(subgoals of shape {(n, self._goal_dim)}, steps of shape {(n,)}), as predict returned it"
+            try:
+                subgoals, steps = (np.array(state[0], dtype=np.float32), np.array(state[1], dtype=np.int64))
+                if len(state) != 2:
+                    raise ValueError(f"{len(state)} items")
+            except (TypeError, ValueError, IndexError, KeyError) as error:
+                raise ValueError(f"HIRO's predict state must be {expected}; got state={state!r} ({error})") from None
             if subgoals.shape != (n, self._goal_dim) or steps.shape != (n,):
-                raise ValueError(
-                    f"HIRO's predict state must be (subgoals of shape {(n, self._goal_dim)}, "
-                    f"steps of shape {(n,)}), got shapes {subgoals.shape} and {steps.shape}"
-                )
+                raise ValueError(f"HIRO's predict state must be {expected}; got shapes {subgoals.shape} and {steps.shape}")
         self._join_high_updates()  # e.g. an EvalCallback during learn: act with the latest high level
         new_goal = steps % self.c == 0 if state is not None else np.ones(n, dtype=bool)
         if episode_start is not None:
-            new_goal = new_goal | np.asarray(episode_start, dtype=bool).reshape(n)
+            starts = np.asarray(episode_start, dtype=bool)
+            if starts.size != n:
+                raise ValueError(
+                    f"episode_start={episode_start!r} must hold one flag per observation ({n}), got {starts.size}"
+                )
+            new_goal = new_goal | starts.reshape(n)
         scaled_action, _, _ = self._hierarchy_step(obs, subgoals, steps, new_goal, explore=not deterministic)
         action = self.policy.unscale_action(scaled_action)
         if not vectorized:

@@ -545,6 +545,20 @@ def test_predict_refuses_a_non_finite_observation():
         model.predict(np.array([np.nan, 0.0, 1.0, 1.0], dtype=np.float32))
 
 
+def test_predict_refuses_a_state_or_episode_start_it_did_not_return():
+    model = make_model()
+    obs = np.zeros((2, 4), dtype=np.float32)
+    _, state = model.predict(obs)
+    for bad in [("x",), (state[0],), (*state, state[1]), ("a", state[1])]:
+        with pytest.raises(ValueError, match=r"predict state must be \(subgoals of shape \(2, 2\), steps of shape \(2,\)\)"):
+            model.predict(obs, state=bad)
+    with pytest.raises(ValueError, match=r"got shapes \(1, 2\) and \(1,\)"):
+        model.predict(obs, state=(state[0][:1], state[1][:1]))
+    with pytest.raises(ValueError, match=r"episode_start=.* one flag per observation \(2\), got 3"):
+        model.predict(obs, state=state, episode_start=np.array([True, False, True]))
+    model.predict(obs, state=state, episode_start=np.array([True, False]))  # the right ones still work
+
+
 @pytest.mark.parametrize("name", ["buffer_size", "batch_size"])
 @pytest.mark.parametrize("value", [0, -5])
 def test_buffer_and_batch_sizes_must_be_positive(name, value):
