@@ -83,19 +83,26 @@ HER_KWARGS = {"n_sampled_goal": 4, "goal_selection_strategy": "future"}
 FLAT = ("td3", "td3_her")
 
 
-def hiro_hyperparams(env_id: str) -> dict[str, Any]:
-    """The env's entry of the packaged hyperparams/hiro.yml, as HIRO keyword arguments."""
+def hiro_hyperparams(env_id: str, conf_file: str | Path | None = None) -> dict[str, Any]:
+    """
+    The env's entry of a hyperparameter file, as HIRO keyword arguments.
+
+    :param env_id: the entry's name
+    :param conf_file: a file of hiro.yml's format (rl-zoo3's); ``None``: the packaged hyperparams/hiro.yml
+    """
     import yaml
 
     from sb3_hiro.defaults import DEFAULT_HYPERPARAMS
 
-    with open(DEFAULT_HYPERPARAMS) as f:
+    with open(DEFAULT_HYPERPARAMS if conf_file is None else conf_file) as f:
         entry = dict(yaml.safe_load(f)[env_id])
     entry.pop("n_timesteps", None)
     entry.pop("policy", None)
     entry.pop("env_wrapper", None)  # the zoo's; make_env applies it
     if isinstance(entry.get("policy_kwargs"), str):
         entry["policy_kwargs"] = eval(entry["policy_kwargs"])  # the zoo's own convention for this field
+    if isinstance(entry.get("train_freq"), list):
+        entry["train_freq"] = tuple(entry["train_freq"])  # YAML has no tuples; rl-zoo3 converts it the same way
     return entry
 
 
@@ -114,20 +121,29 @@ def make_env(env_id: str, evaluation: bool = False) -> Any:
     return SuccessInfo(env) if isinstance(env.observation_space, spaces.Dict) else env
 
 
-def check_env_argument(parser: argparse.ArgumentParser, env_id: str, algos: list[str], gym_packages: list[str]) -> None:
+def check_env_argument(
+    parser: argparse.ArgumentParser, env_id: str, algos: list[str], gym_packages: list[str], conf_file: str | None = None
+) -> None:
     """Stop with a usage error, before any run starts, if ``env_id`` is not registered (after ``--gym-packages``)
-    or, for HIRO's rows, has no entry in the packaged hyperparams/hiro.yml."""
+    or has no entry in the hyperparameter file (``--conf-file``; the packaged hyperparams/hiro.yml)."""
     import yaml
 
     from sb3_hiro.cli import check_env_id
     from sb3_hiro.defaults import DEFAULT_HYPERPARAMS
 
     check_env_id(parser, "--env", env_id, gym_packages)
-    if any(algo not in FLAT for algo in algos):
-        with open(DEFAULT_HYPERPARAMS) as f:
-            entries = sorted(yaml.safe_load(f))
-        if env_id not in entries:
-            parser.error(f"--env {env_id} has no entry in {DEFAULT_HYPERPARAMS} for HIRO's rows; the entries: {entries}")
+    path = DEFAULT_HYPERPARAMS if conf_file is None else Path(conf_file)
+    if not path.is_file():
+        parser.error(f"--conf-file {conf_file} is not a file (a hyperparameter file of hiro.yml's format)")
+    try:
+        with open(path) as f:
+            entries = yaml.safe_load(f)
+    except yaml.YAMLError as error:
+        parser.error(f"--conf-file {conf_file} is not valid YAML: {error}")
+    if not isinstance(entries, dict):
+        parser.error(f"{path} must map env IDs to their settings (hiro.yml's format), got a {type(entries).__name__}")
+    if env_id not in entries:
+        parser.error(f"--env {env_id} has no entry in {path}; the entries: {sorted(entries)}")
 
 
 def evaluate(model: Any, env_id: str, n_episodes: int, seed: int, first_episode: int = 0) -> dict[str, float]:
@@ -239,6 +255,7 @@ def run(
     diagnose: bool = False,
     diagnose_region: tuple[float, float, float, float] | None = None,
     gym_packages: tuple[str, ...] = (),
+    conf_file: str | None = None,
 ) -> str:
     """
     One seed of one algorithm; returns the path of its CSV.
@@ -266,6 +283,9 @@ def run(
     :param diagnose_region: the x, y box (x_min, x_max, y_min, y_max) of window starts that the
         correction's numbers are also given for (``region_*``)
     :param gym_packages: modules to import first, to register their envs (e.g. ``gymnasium_robotics``)
+    :param conf_file: the hyperparameter file whose entry for ``env_id`` the rows build on (hiro.yml's
+        format; flat TD3 takes its learning rates, buffer, warm-up, batch, tau, discount, exploration
+        noise and networks); ``None``: the packaged hyperparams/hiro.yml
     """
     from sb3_hiro.cli import import_gym_packages
 
@@ -280,7 +300,7 @@ def run(
 
     from sb3_hiro.diagnostics import low_level_probe
 
-    params = hiro_hyperparams(env_id)
+    params = hiro_hyperparams(env_id, conf_file)
     env = make_env(env_id)
     goal_conditioned = isinstance(env.observation_space, gym.spaces.Dict)
     model, settings = make_model(algo, env, params, overrides, seed)
@@ -337,7 +357,8 @@ def run(
         def _on_step(self) -> bool:
             if self.num_timesteps % eval_freq == 0:
                 self.write(self.num_timesteps)
-            return True
+            # stop at --steps: with train_freq=(n, "episode") learn() would run on to the episode's end
+            return self.num_timesteps < steps
 
         def write(self, step: int) -> None:
             row = {"algo": name, "seed": seed, "step": step, **evaluate(model, env_id, eval_episodes, seed)}
@@ -661,6 +682,12 @@ def main() -> None:
     )
     parser.add_argument("--tag", default="", help="suffix of the rows' names when --set is given, e.g. _hlr1e-4")
     parser.add_argument(
+        "--conf-file",
+        help="the hyperparameter file whose entry for --env the rows build on, in hiro.yml's format (rl-zoo3's "
+        "-conf); default: the packaged sb3_hiro/hyperparams/hiro.yml. benchmarks/hiro_point_150k.yml holds the "
+        "Point tasks' earlier entry",
+    )
+    parser.add_argument(
         "--probe-trials",
         type=int,
         default=50,
@@ -733,7 +760,7 @@ def main() -> None:
     if any(seed < 0 for seed in args.seeds):
         parser.error(f"--seeds must be integers >= 0, got {args.seeds}")
     if not args.plot_only:
-        check_env_argument(parser, args.env, args.algos, args.gym_packages)
+        check_env_argument(parser, args.env, args.algos, args.gym_packages, args.conf_file)
     if args.best_episodes < 0:
         parser.error(f"--best-episodes must be 0 (no best model) or a positive number of episodes, got {args.best_episodes}")
     if args.probe_trials < 0:
@@ -775,6 +802,7 @@ def main() -> None:
                         args.diagnose,
                         tuple(args.diagnose_region) if args.diagnose_region else None,
                         tuple(args.gym_packages),
+                        args.conf_file,
                     )
                     for algo, seed in jobs
                 ]

@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
-# PointMaze-v0, 150k steps, 3 seeds: the packaged HIRO entry beside the settings in which HRAC's
-# PyTorch HIRO differs from it (docs/RESULTS.md, "PointMaze: the settings of a peer HIRO, one at a
-# time"). Two runs at a time (one per core); the figure and summary are drawn once all have finished.
+# PointMaze-v0, 150k steps, 3 seeds: the Point tasks' earlier HIRO entry (benchmarks/hiro_point_150k.yml,
+# the packaged one when these rows ran) beside the settings in which HRAC's PyTorch HIRO differs from
+# it (docs/RESULTS.md, "PointMaze: the settings of a peer HIRO, one at a time"). Two runs at a time
+# (one per core); the figure and summary are drawn once all have finished.
 #   bash benchmarks/peer_differences.sh [OUT] [GROUP]
 # Sizes from the environment: STEPS, SEEDS, EVAL_FREQ, EVAL_EPISODES, BEST_EPISODES, PROBE_TRIALS, PARALLEL.
-# GROUP "differences" (default): the packaged entry and each remaining difference alone;
+# GROUP "differences" (default): the earlier entry and each remaining difference alone;
 # GROUP "peer": the peer's low-level exploration on the point (noise 1.0 on its +-1 / +-0.25 actions,
 # clipped), and all of the peer's settings at once; GROUP "followup": the burst row and GROUP "peer";
 # GROUP "hold": changes of the high level's learning meant to keep a solution once found;
@@ -22,8 +23,8 @@ STEPS="${STEPS:-150000}"
 SEEDS="${SEEDS:-0 1 2}"
 COMMON="--env PointMaze-v0 --algos hiro --steps $STEPS --eval-freq ${EVAL_FREQ:-10000} --eval-episodes ${EVAL_EPISODES:-10}"
 COMMON="$COMMON --best-episodes ${BEST_EPISODES:-50} --probe-trials ${PROBE_TRIALS:-50} --workers 1 --out $OUT"
-COMMON="$COMMON --diagnose --diagnose-region 6 10 2 10"
-# one line per row: TAG then its --set arguments (none: the packaged entry)
+COMMON="$COMMON --diagnose --diagnose-region 6 10 2 10 --conf-file benchmarks/hiro_point_150k.yml"
+# one line per row: TAG then its --set arguments (none: the earlier entry as it is)
 case "$GROUP" in
   differences)
     VARIANTS=(

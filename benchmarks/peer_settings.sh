@@ -1,5 +1,6 @@
 # HRAC's PyTorch HIRO's settings as HIRO keyword arguments for `learning.py --set`, in three parts, sourced
-# by benchmarks/peer_differences.sh and benchmarks/point_at_scale.sh.
+# by benchmarks/peer_differences.sh and benchmarks/point_at_scale.sh, each over the Point tasks' earlier
+# entry (benchmarks/hiro_point_150k.yml). All three over it make the packaged Point entry of hiro.yml.
 # its exploration: both levels' Gaussian noise 1.0 (in the level's units, clipped)
 PEER_EXPLORATION="exploration_noise=1.0 high_exploration_noise=1.0"
 # all its other settings: the burst update schedule, the time limit as a terminal state, critic weight

@@ -75,6 +75,38 @@ def test_every_hiro_row_builds_on_pointmaze(learning: ModuleType) -> None:
             assert getattr(model, key) == value, (algo, key)
 
 
+def test_the_packaged_point_entry_is_the_earlier_one_with_the_peer_settings(learning: ModuleType) -> None:
+    """
+    hiro.yml's Point entry is what the Point runs at scale trained (benchmarks/point_at_scale.sh: the earlier
+    entry, benchmarks/hiro_point_150k.yml, with the peer's settings of benchmarks/peer_settings.sh over it),
+    so a run of the packaged entry is the same run as theirs.
+    """
+    import shlex
+
+    script = ROOT / "benchmarks" / "peer_settings.sh"
+    printed = subprocess.run(
+        ["bash", "-c", f'source "{script}"; printf "%s\\n" "$PEER_EXPLORATION $PEER_OTHERS $PEER_NETS"'],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    overrides = learning.parse_overrides(shlex.split(printed))
+    assert {"policy_kwargs", "train_freq", "gamma", "exploration_noise"} <= set(overrides)
+    earlier = learning.hiro_hyperparams("PointMaze-v0", ROOT / "benchmarks" / "hiro_point_150k.yml")
+    packaged = learning.hiro_hyperparams("PointMaze-v0")
+    assert packaged != earlier
+    for env_id in ("PointMaze-v0", "PointPush-v0", "PointFall-v0", "PointFallHIRO-v0"):
+        assert learning.hiro_hyperparams(env_id) == packaged
+    at_scale, at_scale_keys = learning.make_model("hiro", gym.make("PointMaze-v0"), earlier, overrides, seed=3)
+    model, keys = learning.make_model("hiro", gym.make("PointMaze-v0"), packaged, None, seed=3)
+    for key in set(keys) | set(at_scale_keys):
+        assert learning._same_setting(getattr(model, key), getattr(at_scale, key)), key
+    assert model.train_freq == at_scale.train_freq and model.train_freq.unit.value == "episode"
+    for a, b in zip(model.get_parameters()["policy"].values(), at_scale.get_parameters()["policy"].values(), strict=True):
+        assert th.equal(a, b)  # the same networks, seeded alike
+    assert model.policy.actor.mu[0].out_features == 300
+
+
 def test_point_goal_presets_coincide() -> None:
     """On the Point tasks ``full`` and ``xy`` are the same goal (x, y): their benchmark rows are one row."""
     specs = [
@@ -503,6 +535,9 @@ def test_update_ways_bfloat16_and_compiled_by_hand(ways: ModuleType) -> None:
     [
         (["--env", "Nope-v0"], "--env Nope-v0: Environment `Nope` doesn't exist"),
         (["--env", "CartPole-v1", "--algos", "hiro"], "--env CartPole-v1 has no entry in"),
+        (["--env", "Pendulum-v1", "--algos", "td3"], "--env Pendulum-v1 has no entry in"),  # flat TD3 reads it too
+        (["--conf-file", "no_such.yml"], "--conf-file no_such.yml is not a file"),
+        (["--env", "AntMaze-v0", "--conf-file", str(ROOT / "benchmarks" / "hiro_point_150k.yml")], "has no entry in"),
         (["--steps", "-5"], "--steps must be a positive number, got -5"),
         (["--eval-freq", "0"], "--eval-freq must be a positive number, got 0"),
         (["--workers", "0"], "--workers must be a positive number of processes, got 0"),

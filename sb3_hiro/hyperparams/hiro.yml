@@ -40,34 +40,39 @@ AntFallHIRO-v0: *ant
 AntGather-v0: *ant
 AntGatherHIRO-v0: *ant
 
-# The point tasks, sized for a CPU (benchmarks/learning.py, docs/RESULTS.md).
+# The point tasks: the settings of a peer HIRO (the PyTorch HIRO of HRAC's authors) with its [300, 300]
+# networks, which solve PointMaze-v0 on 3 of 3 seeds at 1M steps (success 0.9-1.0 at each seed's last
+# 3 evaluations; docs/RESULTS.md, "PointMaze at scale"), where the earlier entry
+# (benchmarks/hiro_point_150k.yml: [64, 64], the release's update schedule) ended every run at 0.0-0.1.
+# PointPush and PointFall share it; their runs at scale are in "PointPush and PointFall at scale".
 # Point actions: speed +-1 (the release moves 0.2 * speed per step), turn +-0.25; goals: x, y +-5
-# (the point's mazes have 4 x 4 cells). A longer uniform warm-up, a 10x larger actor learning rate
-# and 30 % exploration noise let the low level learn to steer within the first 20k steps
-# (with the Ant's 1e-4 and 10 % noise it had not moved towards its subgoals after 30k steps).
+# (the point's mazes have 4 x 4 cells).
 PointMaze-v0: &point
-  n_timesteps: !!float 1.5e5
+  n_timesteps: !!float 1e6
   policy: MlpPolicy
   goal_space: xy
   c: 10
-  learning_rate: !!float 1e-3
-  actor_learning_rate: !!float 1e-3
+  learning_rate: !!float 1e-3         # critics, both levels
+  actor_learning_rate: !!float 1e-4   # actors, both levels
   buffer_size: 200000
   high_buffer_size: 200000
-  learning_starts: 5000
-  batch_size: 100
+  learning_starts: 500
+  batch_size: 128
   tau: 0.005
-  gamma: 0.99
-  exploration_noise: [0.3, 0.075]     # 30 % of the action half-range, per dim
-  # target_policy_noise / target_noise_clip: the release's absolute 0.2 / 0.5 (HIRO's default), 80 % of
-  # the turn range; per dim [0.2, 0.05] / [0.5, 0.125] was no better on seed 0
-  # (docs/RESULTS.md, "the release's high-level actor rate, and target noise per dim")
-  # goal_half_range: the env's +-5; at +-2 (what c = 10 steps reach) the low level leaves 0.4 of a +-2
-  # move, not 0.7, but seed 0 did not succeed (docs/RESULTS.md, "goals within reach")
+  gamma: 0.95                         # the low level's
+  high_gamma: 0.99
+  train_freq: [1, "episode"]          # the peer's schedule: at each episode's end, as many low-level
+  gradient_steps: -1                  # updates as the episode had steps, and one high-level update per
+  high_train_freq: 10                 # 10 of them
+  policy_delay: 1
+  handle_timeout_termination: false   # the time limit is a terminal state, as in the peer
+  critic_weight_decay: !!float 1e-4
+  n_correction_samples: 10            # 12 candidates
+  exploration_noise: 1.0              # the peer's, clipped to the point's +-1 / +-0.25 actions
   high_exploration_noise: 1.0         # 20 % of the goal half-range
   reward_scale: 0.1
   correction: sampling
-  policy_kwargs: "dict(net_arch=[64, 64])"
+  policy_kwargs: "dict(net_arch=[300, 300])"
 
 PointMazeHIRO-v0: *point
 PointPush-v0: *point
