@@ -122,10 +122,11 @@ def make_env(env_id: str, evaluation: bool = False) -> Any:
 
 
 def check_env_argument(
-    parser: argparse.ArgumentParser, env_id: str, algos: list[str], gym_packages: list[str], conf_file: str | None = None
+    parser: argparse.ArgumentParser, env_id: str, gym_packages: list[str], conf_file: str | None = None
 ) -> None:
     """Stop with a usage error, before any run starts, if ``env_id`` is not registered (after ``--gym-packages``)
-    or has no entry in the hyperparameter file (``--conf-file``; the packaged hyperparams/hiro.yml)."""
+    or has no entry in the hyperparameter file (``--conf-file``; the packaged hyperparams/hiro.yml), which
+    every row reads (flat TD3's too)."""
     import yaml
 
     from sb3_hiro.cli import check_env_id
@@ -760,7 +761,7 @@ def main() -> None:
     if any(seed < 0 for seed in args.seeds):
         parser.error(f"--seeds must be integers >= 0, got {args.seeds}")
     if not args.plot_only:
-        check_env_argument(parser, args.env, args.algos, args.gym_packages, args.conf_file)
+        check_env_argument(parser, args.env, args.gym_packages, args.conf_file)
     if args.best_episodes < 0:
         parser.error(f"--best-episodes must be 0 (no best model) or a positive number of episodes, got {args.best_episodes}")
     if args.probe_trials < 0:
