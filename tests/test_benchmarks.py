@@ -200,7 +200,8 @@ def test_a_resume_repeats_another_resume_of_the_same_checkpoint(learning: Module
     import shutil
 
     args = ("hiro", "PointMaze-v0", 0)
-    settings = {"learning_starts": 50}  # so that the stretch after the checkpoint trains
+    # updates at every step, so that the stretch after the checkpoint trains (the Point entry's come at episode ends)
+    settings = {"learning_starts": 50, "train_freq": 1, "gradient_steps": 1}
     first, second = tmp_path / "first", tmp_path / "second"
     options = {"probe_trials": 2, "checkpoint": True, "best_episodes": 0}
     learning.run(*args, 200, 100, 1, str(first), settings, **options)
@@ -214,6 +215,8 @@ def test_a_resume_repeats_another_resume_of_the_same_checkpoint(learning: Module
     assert rows[0] == rows[1]
     models = [HIRO.load(out / "checkpoints" / "hiro_seed0.zip") for out in (first, second)]
     assert models[0].num_timesteps == models[1].num_timesteps == 300
+    at_checkpoint = HIRO.load(first / "checkpoints" / "hiro_seed0_step200.zip")
+    assert not th.equal(at_checkpoint.policy.actor.mu[0].weight, models[0].policy.actor.mu[0].weight)  # it trained on
     for a, b in zip(models[0].get_parameters().values(), models[1].get_parameters().values(), strict=True):
         for key in a:
             if isinstance(a[key], th.Tensor):
