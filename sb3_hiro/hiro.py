@@ -441,6 +441,9 @@ class HIRO(OffPolicyAlgorithm):
             )
 
     def _check_train_freq(self) -> None:
+        # YAML and JSON spell the tuple as a list, which SB3's conversion would read as a step count
+        if isinstance(self.train_freq, list):
+            self.train_freq = tuple(self.train_freq)
         # SB3 collects ``frequency`` steps or episodes per rollout: 0 (or less) would collect none, and learn() hang
         frequency = self.train_freq[0] if isinstance(self.train_freq, (tuple, list)) and self.train_freq else self.train_freq
         if not _is_number(frequency, integer=True) or frequency < 1:

@@ -6,7 +6,7 @@ from gymnasium import spaces
 from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
-from stable_baselines3.common.type_aliases import ReplayBufferSamples
+from stable_baselines3.common.type_aliases import ReplayBufferSamples, TrainFreq, TrainFrequencyUnit
 from stable_baselines3.sac.policies import SACPolicy
 from stable_baselines3.td3.policies import TD3Policy
 from tiny_env import TinyPointEnv
@@ -586,6 +586,14 @@ def test_building_a_model_on_a_float64_env_warns_nothing():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         HIRO("MlpPolicy", "PointMaze-v0", buffer_size=100, high_buffer_size=100)
+
+
+def test_a_list_train_freq_is_the_tuple_it_spells():
+    """YAML and JSON give ``[1, "episode"]``: HIRO reads it as ``(1, "episode")``, not as a step count."""
+    model = make_model(train_freq=[1, "episode"])
+    assert model.train_freq == TrainFreq(1, TrainFrequencyUnit.EPISODE)
+    with pytest.raises(ValueError, match=r"`train_freq` must be .*, got \(0, 'episode'\)"):
+        make_model(train_freq=[0, "episode"])
 
 
 def test_episode_bursts_update_both_levels_with_the_peers_counts():
