@@ -445,7 +445,7 @@ class HIRO(OffPolicyAlgorithm):
         if isinstance(self.train_freq, list):
             self.train_freq = tuple(self.train_freq)
         # SB3 collects ``frequency`` steps or episodes per rollout: 0 (or less) would collect none, and learn() hang
-        frequency = self.train_freq[0] if isinstance(self.train_freq, (tuple, list)) and self.train_freq else self.train_freq
+        frequency = self.train_freq[0] if isinstance(self.train_freq, tuple) and self.train_freq else self.train_freq
         if not _is_number(frequency, integer=True) or frequency < 1:
             raise ValueError(
                 "`train_freq` must be a positive integer or a (positive integer, 'step' or 'episode') tuple, "
