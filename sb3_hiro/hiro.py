@@ -192,7 +192,8 @@ class HIRO(OffPolicyAlgorithm):
     :param tau: soft update coefficient of both levels' target networks
     :param gamma: discount factor of the low level
     :param high_gamma: discount factor of the high level, per window (``None``: ``gamma``)
-    :param train_freq: update the low level every ``train_freq`` steps (SB3's meaning)
+    :param train_freq: update the low level every ``train_freq`` steps (SB3's meaning: an int, or a tuple such as
+        ``(1, "episode")``; a list, as YAML and JSON give it, is read as that tuple)
     :param gradient_steps: low-level gradient steps per rollout (-1: as many as env steps)
     :param high_train_freq: env steps between high-level updates
     :param high_gradient_steps: high-level gradient steps per ``high_train_freq`` env steps
