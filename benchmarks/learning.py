@@ -149,7 +149,9 @@ def check_env_argument(
 
 def evaluate(model: Any, env_id: str, n_episodes: int, seed: int, first_episode: int = 0) -> dict[str, float]:
     """
-    The paper's protocol: deterministic, evaluation target, success at the final step.
+    The paper's protocol: deterministic, evaluation target, success at the final step; on a task
+    that reports no ``is_success`` (AntGather, scored by its reward: apples minus bombs), the
+    success rates are NaN and ``episode_return`` is the measure.
 
     Also reports the any-step success (the target reached at some step of the episode, what HRAC and
     HIGL report; laxer than the paper's) and the mean final distance to the target.
@@ -159,6 +161,7 @@ def evaluate(model: Any, env_id: str, n_episodes: int, seed: int, first_episode:
     """
     env = make_env(env_id, evaluation=True)
     successes, any_successes, distances, returns = [], [], [], []
+    scored_by_success = False
     for episode in range(first_episode, first_episode + n_episodes):
         obs, _ = env.reset(seed=10_000 * (seed + 1) + episode)
         state, start, done, total, reached = None, True, False, 0.0, False
@@ -169,6 +172,7 @@ def evaluate(model: Any, env_id: str, n_episodes: int, seed: int, first_episode:
             total += float(reward)
             reached = reached or bool(info.get("is_success", False))
             start, done = False, terminated or truncated
+        scored_by_success = scored_by_success or "is_success" in info
         successes.append(float(info.get("is_success", 0.0)))
         any_successes.append(float(reached))
         if "distance" not in info and isinstance(obs, dict) and "achieved_goal" in obs:  # a goal-conditioned Dict env
@@ -176,9 +180,10 @@ def evaluate(model: Any, env_id: str, n_episodes: int, seed: int, first_episode:
         distances.append(float(info.get("distance", np.nan)))
         returns.append(total)
     env.close()
+    # a task without a target (AntGather) is scored by its reward alone: no success rate, not a rate of 0
     return {
-        "success_rate": float(np.mean(successes)),
-        "any_step_success_rate": float(np.mean(any_successes)),
+        "success_rate": float(np.mean(successes)) if scored_by_success else float("nan"),
+        "any_step_success_rate": float(np.mean(any_successes)) if scored_by_success else float("nan"),
         "final_distance": float(np.mean(distances)),
         "episode_return": float(np.mean(returns)),
     }
@@ -481,9 +486,16 @@ def write_diagnostics(
 
 
 def _score(row: dict[str, Any]) -> tuple[float, float]:
-    """How an evaluation ranks for the run's best: final-step success, then a smaller final distance."""
+    """
+    How an evaluation ranks for the run's best: final-step success, then a smaller final distance; on a
+    task scored by its reward (no success rate: AntGather), the evaluation episodes' mean reward.
+    """
+    success = float(row.get("success_rate") or "nan")
+    if not np.isfinite(success):
+        reward = float(row.get("episode_return") or "nan")
+        return (reward if np.isfinite(reward) else -np.inf), 0.0
     distance = float(row.get("final_distance") or "nan")
-    return float(row["success_rate"]), -distance if np.isfinite(distance) else -np.inf
+    return success, -distance if np.isfinite(distance) else -np.inf
 
 
 #: the columns of ``best/*.csv``
@@ -492,10 +504,12 @@ BEST_FIELDS = (
     "seed",
     "best_step",
     "best_success_rate",
+    "best_episode_return",
     "reeval_episodes",
     "reeval_success_rate",
     "reeval_any_step_success_rate",
     "reeval_final_distance",
+    "reeval_episode_return",
 )
 
 #: the first episode index of the best model's re-evaluation: none of the evaluations' episodes
@@ -510,10 +524,12 @@ def write_best(model: Any, env_id: str, row: dict[str, Any], n_episodes: int, se
         "seed": row["seed"],
         "best_step": row["step"],
         "best_success_rate": row["success_rate"],
+        "best_episode_return": row.get("episode_return", float("nan")),
         "reeval_episodes": n_episodes,
         "reeval_success_rate": result["success_rate"],
         "reeval_any_step_success_rate": result["any_step_success_rate"],
         "reeval_final_distance": result["final_distance"],
+        "reeval_episode_return": result["episode_return"],
     }
     path.parent.mkdir(parents=True, exist_ok=True)
     with open(path, "w", newline="") as f:
@@ -542,10 +558,19 @@ METRICS = (
     "success_rate",
     "any_step_success_rate",
     "final_distance",
+    "episode_return",
     "subgoal_final_distance",
     "subgoal_distance_ratio",
     "low_level_probe",
 )
+
+
+def standard_error(values: Any) -> float:
+    """The standard error of the mean over the finite values: sample standard deviation (``ddof=1``) / sqrt(n);
+    NaN for fewer than two values."""
+    finite = np.asarray(values, dtype=float)
+    finite = finite[np.isfinite(finite)]
+    return float(finite.std(ddof=1) / np.sqrt(finite.size)) if finite.size > 1 else float("nan")
 
 
 def aggregate(out: str) -> list[dict[str, Any]]:
@@ -561,7 +586,7 @@ def aggregate(out: str) -> list[dict[str, Any]]:
         for key in METRICS:
             values = np.array([float(r.get(key) or "nan") for r in group])
             entry[f"{key}_mean"] = float(np.nanmean(values)) if np.isfinite(values).any() else float("nan")
-            entry[f"{key}_se"] = float(np.nanstd(values) / np.sqrt(max(1, np.isfinite(values).sum())))
+            entry[f"{key}_se"] = standard_error(values)
         curves.append(entry)
     if not curves:
         print(f"no evaluation rows in {out}/runs yet: no curves to draw")
@@ -593,9 +618,9 @@ def summarize(out: str) -> list[dict[str, Any]]:
 
     def mean_se(values: list[float]) -> tuple[float, float]:
         array = np.asarray(values, dtype=float)
-        if array.size == 0:
+        if not np.isfinite(array).any():
             return float("nan"), float("nan")
-        return float(array.mean()), float(array.std() / np.sqrt(array.size))
+        return float(np.nanmean(array)), standard_error(array)
 
     summary = []
     for algo, seeds in runs.items():
@@ -604,9 +629,9 @@ def summarize(out: str) -> list[dict[str, Any]]:
             "algo": algo,
             "n_seeds": len(seeds),
             "final_step": min(int(row["step"]) for row in last),
-            "seeds_ever_successful": sum(any(float(r["success_rate"]) > 0 for r in rows) for rows in seeds),
+            "seeds_ever_successful": sum(any(float(r["success_rate"] or "nan") > 0 for r in rows) for rows in seeds),
         }
-        for key in ("success_rate", "any_step_success_rate", "final_distance"):
+        for key in ("success_rate", "any_step_success_rate", "final_distance", "episode_return"):
             entry[f"final_{key}_mean"], entry[f"final_{key}_se"] = mean_se([float(row.get(key) or "nan") for row in last])
         best = bests.get(algo, [])
         entry["best_n_seeds"] = len(best)
@@ -615,6 +640,10 @@ def summarize(out: str) -> list[dict[str, Any]]:
         )
         entry["best_reeval_success_rate_mean"], entry["best_reeval_success_rate_se"] = mean_se(
             [float(row["reeval_success_rate"]) for row in best]
+        )
+        # best/ files written before the reward column existed lack it
+        entry["best_reeval_episode_return_mean"], entry["best_reeval_episode_return_se"] = mean_se(
+            [float(row.get("reeval_episode_return") or "nan") for row in best]
         )
         summary.append(entry)
     if summary:
@@ -634,6 +663,7 @@ def plot(curves: list[dict[str, Any]], out: str, title: str) -> None:
 
     panels = [
         ("success_rate", "success rate (final step, eval target)"),
+        ("episode_return", "evaluation episode reward\n(apples minus bombs)"),
         ("final_distance", "final distance to the eval target"),
         ("subgoal_final_distance", "low level: distance to its subgoal\nat the end of each window (training)"),
         ("subgoal_distance_ratio", "low level: that distance / the distance\nat the window's start (training)"),
@@ -641,7 +671,10 @@ def plot(curves: list[dict[str, Any]], out: str, title: str) -> None:
     ]
     # runs recorded before a metric existed leave its column empty: draw only panels with data
     panels = [(key, label) for key, label in panels if any(np.isfinite(float(c[f"{key}_mean"])) for c in curves)]
-    fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 3.8))
+    if panels and panels[0][0] == "success_rate":  # the reward is the measure only where there is no success rate
+        panels = [panel for panel in panels if panel[0] != "episode_return"]
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 3.8), squeeze=False)
+    axes = axes[0]
     for index, algo in enumerate(dict.fromkeys(c["algo"] for c in curves)):
         colour = f"C{index}"  # the same colour in every panel, also where an algorithm has no line
         rows = [c for c in curves if c["algo"] == algo]
@@ -657,7 +690,8 @@ def plot(curves: list[dict[str, Any]], out: str, title: str) -> None:
         ax.set_xlabel("env steps")
         ax.set_ylabel(label, fontsize=9)
         ax.grid(alpha=0.3)
-    axes[0].set_ylim(-0.02, 1.02)
+    if panels[0][0] == "success_rate":
+        axes[0].set_ylim(-0.02, 1.02)
     axes[0].legend(fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
@@ -815,6 +849,14 @@ def main() -> None:
     if curves:
         plot(curves, args.out, f"{args.env}: mean ± standard error over seeds")
     for entry in summarize(args.out):
+        if not np.isfinite(entry["final_success_rate_mean"]):  # a task scored by its reward (AntGather)
+            print(
+                f"{entry['algo']}: step {entry['final_step']}, final evaluation reward "
+                f"{entry['final_episode_return_mean']:.2f} ± {entry['final_episode_return_se']:.2f}, best evaluation "
+                f"re-evaluated: {entry['best_reeval_episode_return_mean']:.2f} ± {entry['best_reeval_episode_return_se']:.2f} "
+                f"({entry['best_n_seeds']} seeds)"
+            )
+            continue
         print(
             f"{entry['algo']}: step {entry['final_step']}, final success {entry['final_success_rate_mean']:.2f} "
             f"± {entry['final_success_rate_se']:.2f} (any step {entry['final_any_step_success_rate_mean']:.2f}), "

@@ -276,6 +276,40 @@ def test_the_best_is_the_highest_success_then_the_smallest_distance(learning: Mo
     assert max(rows, key=learning._score) is rows[1]
 
 
+def test_a_task_without_success_ranks_its_evaluations_by_reward(learning: ModuleType) -> None:
+    rows = [
+        {"success_rate": "nan", "final_distance": "nan", "episode_return": "1.0"},
+        {"success_rate": "nan", "final_distance": "nan", "episode_return": "3.0"},
+        {"success_rate": "nan", "final_distance": "nan", "episode_return": "-2.0"},
+    ]
+    assert max(rows, key=learning._score) is rows[1]
+
+
+def test_gather_is_scored_by_its_reward_not_a_success_rate(learning: ModuleType, tmp_path: Path) -> None:
+    """AntGather has no target: its rows, best and summary report the evaluation reward, success is NaN."""
+    import csv
+
+    path = learning.run("hiro", "AntGather-v0", 0, 200, 100, 1, str(tmp_path), probe_trials=0, best_episodes=1)
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    assert [int(row["step"]) for row in rows] == [100, 200]
+    assert all(np.isnan(float(row["success_rate"])) and np.isfinite(float(row["episode_return"])) for row in rows)
+    with open(tmp_path / "best" / "hiro_seed0.csv") as f:
+        (best,) = list(csv.DictReader(f))
+    assert best["best_step"] == max(rows, key=learning._score)["step"]
+    assert np.isfinite(float(best["reeval_episode_return"]))
+    (entry,) = learning.summarize(str(tmp_path))
+    assert np.isnan(entry["final_success_rate_mean"]) and np.isfinite(entry["final_episode_return_mean"])
+    assert np.isfinite(entry["best_reeval_episode_return_mean"])
+    learning.plot(learning.aggregate(str(tmp_path)), str(tmp_path), "AntGather-v0")
+    assert (tmp_path / "curves.png").exists()
+
+
+def test_standard_errors_use_the_sample_deviation(learning: ModuleType) -> None:
+    assert learning.standard_error([0.0, 1.0, 1.0]) == pytest.approx(np.std([0.0, 1.0, 1.0], ddof=1) / np.sqrt(3))
+    assert np.isnan(learning.standard_error([0.5])) and np.isnan(learning.standard_error([np.nan, 0.5]))
+
+
 def test_diagnose_writes_one_row_per_evaluation(learning: ModuleType, tmp_path: Path) -> None:
     import csv
 
