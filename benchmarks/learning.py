@@ -38,6 +38,13 @@ training it)::
 
     python benchmarks/learning.py --env AntMaze-v0 --algos hiro --seeds 0 --best-so-far --out results/antmaze
 
+``--ray [ADDRESS]`` runs each (algo, seed) as a Ray task, on a local Ray cluster or on the one at ADDRESS,
+writing to ``--storage`` (a directory all nodes share) and bringing the rows back to ``--out``; a run lost with
+its worker or node is retried from its last checkpoint (docs/cluster.md)::
+
+    python benchmarks/learning.py --env AntPush-v0 --algos hiro --seeds 0 1 2 --steps 3000000 --eval-freq 50000 \\
+        --checkpoint --resume --ray auto --storage /mnt/shared/antpush --out results/antpush
+
 Besides the evaluation, each row of a HIRO run holds the
 low level's distance to its own subgoals over the training windows since the last evaluation, and
 the low level probed alone on fixed x, y subgoals (``low_level_probe``: ``--probe-trials`` moves in
@@ -698,6 +705,126 @@ def plot(curves: list[dict[str, Any]], out: str, title: str) -> None:
     fig.savefig(Path(out) / "curves.png", dpi=80)
 
 
+#: the position of ``resume`` among :func:`run`'s arguments
+RUN_RESUME_INDEX = 12
+
+
+def check_ray_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -> str:
+    """Stop with a usage error on a bad ``--ray`` / ``--cpus-per-run`` / ``--storage`` / ``--max-retries``; returns the
+    directory the runs write to (``--storage``, else ``--out``)."""
+    given = [flag for flag, value in (("--storage", args.storage), ("--cpus-per-run", args.cpus_per_run != 1.0)) if value]
+    if args.ray is None:
+        if given:
+            parser.error(f"{given[0]} applies to --ray runs only; add --ray [ADDRESS]")
+        return args.out
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        parser.error('--ray needs Ray, which is not installed: pip install -e ".[cluster]" (or pip install "ray>=2.10")')
+    if args.plot_only:
+        parser.error("--plot-only runs nothing: drop --ray")
+    if not args.cpus_per_run > 0:
+        parser.error(f"--cpus-per-run must be a positive number of CPUs, got {args.cpus_per_run}")
+    if args.max_retries < 0:
+        parser.error(f"--max-retries must be 0 or more, got {args.max_retries}")
+    storage = args.storage or args.out
+    if "://" in storage:
+        parser.error(
+            f"--storage {storage}: give a directory that every node mounts at the same path (NFS, or a bucket mounted "
+            "with s3fs/gcsfuse); the runs resume from the checkpoint files they read there"
+        )
+    return storage
+
+
+def ray_run(function: Any, call: tuple, marker: str, token: str, resume_index: int | None) -> Any:
+    """
+    One Ray task: ``function(*call)``, a :func:`run` or :func:`reevaluate_best`. ``marker`` records the task's
+    attempts under the command's ``token``: an attempt after the first (Ray retries a task whose worker or node
+    died) resumes the run from its checkpoint, whatever the command's ``--resume`` (``call[resume_index]``; None:
+    the call has no such argument).
+    """
+    import json
+    import socket
+
+    path = Path(marker)
+    record = json.loads(path.read_text()) if path.exists() else {}
+    attempts = record.get("attempts", 0) + 1 if record.get("token") == token else 1
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"token": token, "attempts": attempts, "pid": os.getpid(), "host": socket.gethostname()}))
+    if resume_index is not None and attempts > 1:
+        call = (*call[:resume_index], True, *call[resume_index + 1 :])
+    return function(*call)
+
+
+def run_on_ray(
+    calls: list[tuple[Any, tuple]], address: str, cpus_per_run: float, max_retries: int, storage: str, out: str
+) -> list[Any]:
+    """
+    Each call as one Ray task of ``cpus_per_run`` CPUs, retried up to ``max_retries`` times when its worker or node
+    dies (from the run's last checkpoint, see :func:`ray_run`); then the rows, best models and re-evaluations the
+    runs wrote in ``storage`` are copied to ``out``, where the curves and the summary are drawn as for a local run.
+
+    Ray tasks rather than Ray Tune trials: a run's checkpoint is the model and replay buffers that ``--resume``
+    already reads, which a retried task finds in ``storage``; Tune would copy that buffer into checkpoint folders of
+    its own at every evaluation, and its schedulers and search spaces have nothing to do in a fixed table of seeds.
+
+    :param address: a Ray cluster's address (``auto``, ``HEAD_IP:6379``, ``ray://HEAD_IP:10001``); ``""``: a local
+        cluster started for the command
+    """
+    import uuid
+
+    import ray
+
+    if not ray.is_initialized():
+        ray.init(address=address or None, log_to_driver=True)
+    token = uuid.uuid4().hex
+    task = ray.remote(num_cpus=cpus_per_run, max_retries=max_retries)(ray_run)
+    refs = []
+    for function, call in calls:
+        name = f"{call[0]}{call[8] if function is run else call[4]}_seed{call[2]}"
+        marker = str(Path(storage) / "ray" / f"{name}.json")
+        refs.append(task.remote(function, call, marker, token, RUN_RESUME_INDEX if function is run else None))
+    results = ray.get(refs)
+    if Path(storage).resolve() != Path(out).resolve():
+        for folder in ("runs", "best", "models", "diagnostics"):
+            if (Path(storage) / folder).is_dir():
+                shutil.copytree(Path(storage) / folder, Path(out) / folder, dirs_exist_ok=True)
+    return results
+
+
+def job_calls(args: argparse.Namespace, overrides: dict[str, Any], storage: str) -> list[tuple[Any, tuple]]:
+    """The command's (function, arguments) per (algo, seed): :func:`run`, or :func:`reevaluate_best` for
+    ``--best-so-far``, writing to ``storage`` (``--out``, or ``--storage`` for ``--ray``)."""
+    calls: list[tuple[Any, tuple]] = []
+    for algo, seed in [(algo, seed) for seed in args.seeds for algo in args.algos]:
+        if args.best_so_far:
+            packages = tuple(args.gym_packages)
+            calls.append((reevaluate_best, (algo, args.env, seed, storage, args.tag, args.best_episodes, packages)))
+            continue
+        call = (
+            algo,
+            args.env,
+            seed,
+            args.steps,
+            args.eval_freq,
+            args.eval_episodes,
+            storage,
+            overrides,
+            args.tag,
+            args.probe_trials,
+            args.probe_fraction,
+            args.checkpoint,
+            args.resume,
+            args.best_episodes,
+            args.diagnose,
+            tuple(args.diagnose_region) if args.diagnose_region else None,
+            tuple(args.gym_packages),
+            args.conf_file,
+        )
+        calls.append((run, call))
+    return calls
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="PointMaze-v0")
@@ -777,6 +904,27 @@ def main() -> None:
         "<out>/runs, its model in <out>/models) on --best-episodes fresh episodes, as at a run's end; for runs in progress",
     )
     parser.add_argument("--plot-only", action="store_true")
+    parser.add_argument(
+        "--ray",
+        nargs="?",
+        const="",
+        metavar="ADDRESS",
+        help="run each (algo, seed) as a Ray task instead of in the process pool: on a local Ray cluster started for the "
+        "command when no address is given, else on the cluster at ADDRESS (e.g. auto, or HEAD_IP:6379 of `ray start "
+        "--head`); a run lost with its worker or node is retried, from its last checkpoint with --checkpoint. Needs the "
+        "cluster extra",
+    )
+    parser.add_argument(
+        "--cpus-per-run", type=float, default=1.0, help="with --ray: the CPUs Ray reserves for each run (default 1)"
+    )
+    parser.add_argument(
+        "--storage",
+        help="with --ray: a directory that every node sees at the same path (a shared file system), where the runs write "
+        "their rows, models and checkpoints; the rows, best models and summaries come back to --out. Default: --out",
+    )
+    parser.add_argument(
+        "--max-retries", type=int, default=3, help="with --ray: how often a run lost with its worker or node is started again"
+    )
     args = parser.parse_args()
     try:
         overrides = parse_overrides(args.set)
@@ -803,48 +951,20 @@ def main() -> None:
     if not 0.0 < args.probe_fraction <= 1.0:
         parser.error(f"--probe-fraction must be in (0, 1] (a share of the goal half-range), got {args.probe_fraction}")
 
+    storage = check_ray_arguments(parser, args)
     if args.best_so_far and (args.plot_only or args.best_episodes == 0):
         parser.error("--best-so-far re-evaluates on --best-episodes episodes: give it a positive number, without --plot-only")
 
     if args.best_so_far or not args.plot_only:
-        jobs = [(algo, seed) for seed in args.seeds for algo in args.algos]
-        with ProcessPoolExecutor(max_workers=args.workers) as pool:
-            if args.best_so_far:
-                futures = [
-                    pool.submit(
-                        reevaluate_best, algo, args.env, seed, args.out, args.tag, args.best_episodes, tuple(args.gym_packages)
-                    )
-                    for algo, seed in jobs
-                ]
-            else:
-                futures = [
-                    pool.submit(
-                        run,
-                        algo,
-                        args.env,
-                        seed,
-                        args.steps,
-                        args.eval_freq,
-                        args.eval_episodes,
-                        args.out,
-                        overrides,
-                        args.tag,
-                        args.probe_trials,
-                        args.probe_fraction,
-                        args.checkpoint,
-                        args.resume,
-                        args.best_episodes,
-                        args.diagnose,
-                        tuple(args.diagnose_region) if args.diagnose_region else None,
-                        tuple(args.gym_packages),
-                        args.conf_file,
-                    )
-                    for algo, seed in jobs
-                ]
-            for future in futures:
-                result = future.result()
-                if not args.best_so_far:
-                    print("done:", result, flush=True)
+        calls = job_calls(args, overrides, storage)
+        if args.ray is None:
+            with ProcessPoolExecutor(max_workers=args.workers) as pool:
+                results = [future.result() for future in [pool.submit(function, *call) for function, call in calls]]
+        else:
+            results = run_on_ray(calls, args.ray, args.cpus_per_run, args.max_retries, storage, args.out)
+        if not args.best_so_far:
+            for result in results:
+                print("done:", result, flush=True)
     curves = aggregate(args.out)
     if curves:
         plot(curves, args.out, f"{args.env}: mean ± standard error over seeds")

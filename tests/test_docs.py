@@ -30,6 +30,10 @@ NOT_RUN = {
     "createdb": "needs a PostgreSQL server",
     "optuna create-study": "needs a PostgreSQL server",
     "postgresql://": "needs a PostgreSQL server",
+    # `ray stop` ends every Ray cluster of the machine: one test runs them all, one cluster at a time
+    "ray start": "run by tests/test_cluster.py, on a cluster of its own",
+    "ray stop": "run by tests/test_cluster.py, on a cluster of its own",
+    "--ray": "run by tests/test_cluster.py, on a cluster of its own",
 }
 #: the install steps of the set-up commands: done by CI's own install, dropped from a command
 INSTALL = re.compile(r"(python -c \"import torch\" 2>/dev/null \|\| )?pip install [^;&|]*(\s*(&&|;)\s*)?")
@@ -239,7 +243,7 @@ def test_every_documented_command_runs(doc: str, commands: list[str], tmp_path: 
             f"{doc}: `{command}`\nran as `{small}`\n{result.stdout[-3000:]}\n{result.stderr[-5000:]}"
         )
         ran += 1
-    assert ran > 0 or not commands
+    assert ran > 0 or not any(tiny(command) for command in commands)  # a doc of install steps only runs none
 
 
 @pytest.mark.parametrize("doc", DOCS)
