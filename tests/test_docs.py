@@ -1,5 +1,5 @@
 """
-Every shell command in README.md and docs/*.md runs, as written, with only its sizes made tiny.
+Every shell command in README.md and the Markdown pages under docs/ runs, as written, with only its sizes made tiny.
 
 A doc's commands run in order (a training command before the enjoy that loads its model) in a
 scratch folder that links the repository's ``benchmarks/`` and ``hyperparams/``. Commands that
@@ -22,11 +22,15 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-DOCS = ["README.md", *sorted(str(path.relative_to(ROOT)) for path in (ROOT / "docs").glob("*.md"))]
+DOCS = [
+    "README.md",
+    *sorted(str(path.relative_to(ROOT)) for path in (ROOT / "docs").rglob("*.md") if "_build" not in path.parts),
+]
 
 #: commands that are not run here, by a pattern they contain, with the reason
 NOT_RUN = {
     "pytest": "the test command itself (CI runs it)",
+    "-m sphinx": "the docs build (CI runs it, .ci/run)",
     "createdb": "needs a PostgreSQL server",
     "optuna create-study": "needs a PostgreSQL server",
     "postgresql://": "needs a PostgreSQL server",
@@ -67,8 +71,10 @@ def _append(command: str, extra: str) -> str:
 def tiny(command: str) -> str:
     """The command with its step counts, evaluations, trials and seeds made tiny; nothing else changes."""
     command = INSTALL.sub("", command).strip()
-    # the model a --checkpoint run kept at evaluation N: the tiny runs evaluate (and keep a model) at step 300
+    # the model a --checkpoint run kept at evaluation N: the tiny runs evaluate (and keep a model) at step 300,
+    # and a script's runs keep only their first seed (seed 0 where the script's seeds are its default 0 1 2)
     command = re.sub(r"_step\d+\.zip", "_step300.zip", command)
+    command = re.sub(r"_seed\d+_step300\.zip", "_seed0_step300.zip", command)
     if "sb3_hiro.train" in command or "sb3-hiro-train" in command:
         for flag, value in (("-n", "300"), ("--eval-episodes", "1"), ("--n-evaluations", "1"), ("--n-trials", "1")):
             command = _set(command, flag, value, add=flag == "-n")
@@ -136,6 +142,8 @@ def test_tiny_shrinks_sizes_only() -> None:
         "for i in 1 2; do python -m sb3_hiro.train --algo hiro --env PointMaze-v0 -optimize --n-trials 1 -n 300 "
         f"-params {TINY_HYPERPARAMS} & done; wait"
     )
+    figure = "python benchmarks/plot_trajectories.py --model results/x/checkpoints/hiro_seed2_step650000.zip --episodes 1"
+    assert tiny(figure) == figure.replace("seed2_step650000", "seed0_step300")
     setup = 'python -c "import torch" 2>/dev/null || pip install torch==2.13.0; pip install -e ".[zoo]" && '
     assert tiny(setup + train + " -n 20000") == f"{train} -n 300 -params {TINY_HYPERPARAMS}"
     scale = 'ALGOS=hiro SEEDS="0 1 2" PARALLEL=1 bash benchmarks/point_at_scale.sh PointPush-v0 results/x'
@@ -298,7 +306,7 @@ def test_every_python_example_runs(doc: str, tmp_path: Path, monkeypatch) -> Non
 
 
 def test_the_documented_signature_shows_the_real_defaults() -> None:
-    """The README's ``HIRO(...)`` signature gives each argument its default, as ``HIRO.__init__`` has it."""
+    """The HIRO page's ``HIRO(...)`` signature gives each argument its default, as ``HIRO.__init__`` has it."""
     import ast
     import inspect
 
@@ -306,7 +314,7 @@ def test_the_documented_signature_shows_the_real_defaults() -> None:
 
     (call,) = [
         node.value
-        for code in python_examples((ROOT / "README.md").read_text())
+        for code in python_examples((ROOT / "docs" / "hiro.md").read_text())
         for node in ast.parse(code).body
         if isinstance(node, ast.Expr) and isinstance(node.value, ast.Call) and getattr(node.value.func, "id", "") == "HIRO"
     ]
@@ -314,4 +322,4 @@ def test_the_documented_signature_shows_the_real_defaults() -> None:
     shown = {keyword.arg: ast.literal_eval(keyword.value) for keyword in call.keywords}
     assert len(shown) > 15
     wrong = {name: (value, defaults[name].default) for name, value in shown.items() if defaults[name].default != value}
-    assert not wrong, f"README shows (shown, real): {wrong}"
+    assert not wrong, f"docs/hiro.md shows (shown, real): {wrong}"
