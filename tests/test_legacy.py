@@ -1,35 +1,31 @@
 """
-Writes the models, replay buffers and expected outputs of ``tests/test_legacy.py``.
+Models and replay buffers saved by an earlier version load and act the same
+(``tests/data/legacy/<case>.zip``, ``<case>_buffers.pkl``, ``<case>.npz``).
 
 They were saved by the version of sb3-hiro before its modules were split (``sb3_hiro/hiro.py`` as one
-class): the test checks that what that version saved still loads and acts the same. Do not run this
-again with a later version: its point is to keep what an earlier one wrote.
-
-Each case is a tiny HIRO trained a few hundred steps past ``learning_starts`` and saved with
-``model.save`` and ``model.save_replay_buffer``; ``<case>.npz`` holds, for a fixed sequence of
-observations, the hierarchy's deterministic actions and subgoals, the high level's goals, both
-levels' critic values on stored transitions, and one seeded sample of each buffer (the high level's
-corrected).
+class), by this file's ``python tests/test_legacy.py``. Each case is a tiny HIRO trained a few hundred
+steps past ``learning_starts`` and saved with ``model.save`` and ``model.save_replay_buffer``;
+``<case>.npz`` holds, for a fixed sequence of observations, the hierarchy's deterministic actions and
+subgoals, the high level's goals, both levels' critic values on stored transitions, and one seeded
+sample of each buffer (the high level's corrected). Do not write them again with a later version: their
+point is to keep what an earlier one wrote.
 """
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 import torch as th
 from stable_baselines3.common.env_util import make_vec_env
+from tiny_env import TinyGoalEnv
 
-HERE = Path(__file__).parent
-sys.path.insert(0, str(HERE.parent.parent))  # tests/: tiny_env
+from sb3_hiro import HIRO
+from sb3_hiro.dict_obs import SuccessInfo
 
-import sb3_hiro_envs  # noqa: E402, F401
-from tiny_env import TinyGoalEnv  # noqa: E402
-
-from sb3_hiro import HIRO  # noqa: E402
-from sb3_hiro.dict_obs import SuccessInfo  # noqa: E402
+HERE = Path(__file__).parent / "data" / "legacy"
 
 TINY = {"policy_kwargs": {"net_arch": [16, 16]}, "learning_starts": 100, "buffer_size": 1000, "high_buffer_size": 200}
 CASES: dict[str, dict[str, Any]] = {
@@ -117,6 +113,28 @@ def expected(model: HIRO, obs: Any, starts: np.ndarray) -> dict[str, np.ndarray]
     return out
 
 
+@pytest.mark.parametrize("name", list(CASES))
+def test_a_model_and_buffers_saved_by_the_one_class_version_load_and_act_the_same(name: str) -> None:
+    case = CASES[name]
+    stored = dict(np.load(HERE / f"{name}.npz"))
+    env = make_env(case["env"])
+    model = HIRO.load(HERE / f"{name}.zip", env=env, device="cpu")
+    model.load_replay_buffer(HERE / f"{name}_buffers.pkl")
+    obs: Any = (
+        stored.pop("obs")
+        if "obs" in stored
+        else {key.removeprefix("obs_"): stored.pop(key) for key in [k for k in stored if k.startswith("obs_")]}
+    )
+    starts = stored.pop("starts")
+    values = expected(model, obs, starts)
+    assert set(values) == set(stored)
+    for key, value in stored.items():
+        np.testing.assert_allclose(values[key], value, rtol=1e-6, atol=1e-6, err_msg=key)
+    # and it trains on from there
+    model.learn(60, reset_num_timesteps=False)
+    assert model.num_timesteps == int(stored["num_timesteps"]) + 60
+
+
 def main() -> None:
     th.set_num_threads(1)
     for name, case in CASES.items():
@@ -125,6 +143,9 @@ def main() -> None:
         model.learn(STEPS)
         model.save(HERE / f"{name}.zip")
         model.save_replay_buffer(HERE / f"{name}_buffers.pkl")
+        # what a load gives (a learned representation's copy in the correction is synced at load, not saved)
+        model = HIRO.load(HERE / f"{name}.zip", env=make_env(case["env"]), device="cpu")
+        model.load_replay_buffer(HERE / f"{name}_buffers.pkl")
         obs, starts = observations(make_env(case["env"]), N_OBS)
         values = expected(model, obs, starts)
         obs_arrays = {f"obs_{key}": value for key, value in obs.items()} if isinstance(obs, dict) else {"obs": obs}
