@@ -1,4 +1,11 @@
-"""The high-level replay buffer of HIRO: one entry per c-step window, relabelled at sample time."""
+"""
+HIRO's replay buffers: the shared base of all of them, and the high level's, one entry per c-step window,
+relabelled at sample time.
+
+The low level's buffers of the variants build on the same base: :class:`sb3_hiro.variants.GoalRelabelReplayBuffer`
+(HER-style relabelling) and :class:`sb3_hiro.representation.RepresentationReplayBuffer` (a learned goal
+representation).
+"""
 
 from __future__ import annotations
 
@@ -14,6 +21,58 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_hiro.correction import CORRECTION_DTYPES, CORRECTIONS, fun_transition_goals, off_policy_correction
 from sb3_hiro.goals import GoalSpec, LowLevelInput
+
+
+class HIROReplayBuffer(ReplayBuffer):
+    """
+    The base of HIRO's replay buffers: SB3's ``ReplayBuffer`` (its signature, storage and sampling),
+    without ``optimize_memory_usage``, which the relabelling at sample time cannot use.
+
+    :param buffer_size: maximum number of entries (per env)
+    :param observation_space: the space of the stored observations
+    :param action_space: the space of the stored actions
+    :param device: PyTorch device of the samples
+    :param n_envs: number of parallel envs
+    :param optimize_memory_usage: not supported (must be False)
+    :param handle_timeout_termination: treat time-limit ends as non-terminal
+    """
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        device: th.device | str = "auto",
+        n_envs: int = 1,
+        optimize_memory_usage: bool = False,
+        handle_timeout_termination: bool = True,
+    ):
+        if optimize_memory_usage:
+            raise ValueError(f"{type(self).__name__} does not support optimize_memory_usage=True")
+        super().__init__(buffer_size, observation_space, action_space, device, n_envs, False, handle_timeout_termination)
+
+    def _check_not_empty(self) -> None:
+        if self.size() == 0:
+            raise ValueError(f"Cannot sample from an empty {type(self).__name__}: add() at least one entry first")
+
+    def _transition_rows(
+        self, batch_inds: np.ndarray, env_indices: np.ndarray, obs: np.ndarray, next_obs: np.ndarray, rewards: np.ndarray
+    ) -> tuple[np.ndarray, ...]:
+        """SB3's five sampled fields of the rows ``(batch_inds, env_indices)``, with the observations and rewards given."""
+        return (
+            obs,
+            self.actions[batch_inds, env_indices, :],
+            next_obs,
+            (self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])).reshape(-1, 1),
+            rewards,
+        )
+
+
+def _check_correction(correction: str | None, correction_dtype: str) -> None:
+    if correction not in CORRECTIONS:
+        raise ValueError(f"Unknown correction={correction!r}; allowed values are {list(CORRECTIONS)}")
+    if correction_dtype not in CORRECTION_DTYPES:
+        raise ValueError(f"Unknown correction_dtype={correction_dtype!r}; allowed values are {list(CORRECTION_DTYPES)}")
 
 
 class WindowSamples(NamedTuple):
@@ -32,7 +91,7 @@ class WindowSamples(NamedTuple):
     behaviour_log_probs: th.Tensor | None = None  # -sum_i ||a_i - mu_beta(s_i, g_i)||^2, (B,); "importance" only
 
 
-class HierarchicalReplayBuffer(ReplayBuffer):
+class HierarchicalReplayBuffer(HIROReplayBuffer):
     """
     Replay buffer of high-level transitions, one per window of (at most) c low-level steps.
 
@@ -97,12 +156,7 @@ class HierarchicalReplayBuffer(ReplayBuffer):
         goal_half_range: np.ndarray | None = None,
         correction_dtype: str = "float32",
     ):
-        if optimize_memory_usage:
-            raise ValueError("HierarchicalReplayBuffer does not support optimize_memory_usage=True")
-        if correction not in CORRECTIONS:
-            raise ValueError(f"Unknown correction={correction!r}; allowed values are {list(CORRECTIONS)}")
-        if correction_dtype not in CORRECTION_DTYPES:
-            raise ValueError(f"Unknown correction_dtype={correction_dtype!r}; allowed values are {list(CORRECTION_DTYPES)}")
+        _check_correction(correction, correction_dtype)
         if goal_spec is None:
             raise ValueError("HierarchicalReplayBuffer needs a goal_spec")
         if isinstance(observation_space, spaces.Box) and observation_space.dtype != np.float32:
@@ -111,7 +165,7 @@ class HierarchicalReplayBuffer(ReplayBuffer):
             low, high = observation_space.low.astype(np.float32), observation_space.high.astype(np.float32)
             observation_space = spaces.Box(low, high, dtype=np.float32)
         # Windows end at different steps in different envs: one flat ring buffer for all envs.
-        super().__init__(buffer_size, observation_space, action_space, device, n_envs=1, handle_timeout_termination=True)
+        super().__init__(buffer_size, observation_space, action_space, device, 1, optimize_memory_usage)
         self.n_envs_collecting = n_envs
         self.handle_timeout_termination = handle_timeout_termination
         self.c = c
@@ -138,6 +192,22 @@ class HierarchicalReplayBuffer(ReplayBuffer):
         :param low_actor: maps ``[low-level state, goal]`` rows to actions in [-1, 1]
         """
         self.low_actor = low_actor
+
+    def configure_correction(
+        self, correction: str | None, correction_dtype: str = "float32", low_input: LowLevelInput | None = None
+    ) -> None:
+        """
+        Set how the correction relabels the windows from now on (e.g. a loaded buffer for its model's settings).
+
+        :param correction: as the constructor's ``correction``
+        :param correction_dtype: as the constructor's ``correction_dtype``
+        :param low_input: the low level's view of the stored states (``None``: keep this buffer's), e.g. a
+            :class:`sb3_hiro.representation.LearnedGoalInput` for a learned goal representation
+        """
+        _check_correction(correction, correction_dtype)
+        self.correction, self.correction_dtype = correction, correction_dtype
+        if low_input is not None:
+            self.low_input = low_input
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
@@ -204,7 +274,7 @@ class HierarchicalReplayBuffer(ReplayBuffer):
         """
         self._check_not_empty()
         upper_bound = self.buffer_size if self.full else self.pos
-        return self._get_windows(np.random.randint(0, upper_bound, size=batch_size), env)
+        return self.windows_at(np.random.randint(0, upper_bound, size=batch_size), env)
 
     def sample(self, batch_size: int, env: VecNormalize | None = None) -> ReplayBufferSamples:
         """
@@ -217,11 +287,14 @@ class HierarchicalReplayBuffer(ReplayBuffer):
         self._check_not_empty()
         return super().sample(batch_size, env)
 
-    def _check_not_empty(self) -> None:
-        if self.size() == 0:
-            raise ValueError("Cannot sample from an empty HierarchicalReplayBuffer: add() at least one window first")
+    def windows_at(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> WindowSamples:
+        """
+        The windows stored at ``batch_inds``, before the correction (see :meth:`relabel`).
 
-    def _get_windows(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> WindowSamples:
+        :param batch_inds: indices into the buffer
+        :param env: VecNormalize env to normalise observations and rewards with (optional)
+        :return: the windows as tensors on the buffer's device
+        """
         raw_window_obs = self.window_observations[batch_inds]
         window_obs = self.to_torch(raw_window_obs)
         return WindowSamples(
@@ -294,5 +367,5 @@ class HierarchicalReplayBuffer(ReplayBuffer):
         return samples, stats
 
     def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ReplayBufferSamples:
-        samples, self.last_correction_stats = self.relabel(self._get_windows(batch_inds, env))
+        samples, self.last_correction_stats = self.relabel(self.windows_at(batch_inds, env))
         return samples

@@ -38,10 +38,13 @@ from typing import Any, NamedTuple
 import numpy as np
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
+from stable_baselines3.common.utils import FloatSchedule
 from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_hiro.goals import ArrayT, GoalSpec, LowLevelInput, goal_transition
+from sb3_hiro.td3_learner import smoothing_noise
 from sb3_hiro.variants import GoalRelabelReplayBuffer, uniform_goals
 
 #: the goal representations of :class:`sb3_hiro.HIRO` (``goal_representation=...``)
@@ -175,53 +178,32 @@ class RepresentationReplayBuffer(GoalRelabelReplayBuffer):
     """
     The low level's buffer with a learned goal representation: it stores ``phi``'s raw inputs of s and s'
     (in ``state_goal_dims`` / ``next_state_goal_dims``, ``input_dim`` wide) and samples
-    :class:`RepresentationSamples`, from which :func:`representation_td_target` recomputes the next goal
+    :class:`RepresentationSamples`, from which :func:`representation_update` recomputes the next goal
     and the reward through the current ``phi``. With ``relabel_fraction`` > 0, the relabelled goals are
     drawn uniformly from [-1, 1]^d, the learned goal range.
 
+    :param args: :class:`sb3_hiro.variants.GoalRelabelReplayBuffer`'s arguments
     :param input_dim: size of ``phi``'s input
-    (the other parameters: :class:`sb3_hiro.variants.GoalRelabelReplayBuffer`'s)
+    :param kwargs: :class:`sb3_hiro.variants.GoalRelabelReplayBuffer`'s keyword arguments
     """
 
-    def __init__(
-        self,
-        buffer_size: int,
-        observation_space: spaces.Space,
-        action_space: spaces.Space,
-        device: th.device | str = "auto",
-        n_envs: int = 1,
-        optimize_memory_usage: bool = False,
-        handle_timeout_termination: bool = True,
-        goal_half_range: Sequence[float] | np.ndarray = (1.0,),
-        relabel_fraction: float = 0.0,
-        intrinsic_reward: str = "l2",
-        sparse_reward_radius: float = 1.0,
-        input_dim: int = 1,
-    ):
-        super().__init__(buffer_size, observation_space, action_space, device, n_envs, optimize_memory_usage,
-                         handle_timeout_termination, goal_half_range, relabel_fraction, intrinsic_reward,
-                         sparse_reward_radius)  # fmt: skip
+    def __init__(self, *args: Any, input_dim: int = 1, **kwargs: Any):
+        super().__init__(*args, stored_dims=input_dim, **kwargs)
         self.input_dim = input_dim
-        self.state_goal_dims = np.zeros((self.buffer_size, self.n_envs, input_dim), dtype=np.float32)
-        self.next_state_goal_dims = np.zeros_like(self.state_goal_dims)
 
-    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> RepresentationSamples:  # type: ignore[override]
-        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
-        obs = self.observations[batch_inds, env_indices, :].copy()
-        relabel = np.random.random(len(batch_inds)) < self.relabel_fraction
+    def _relabel(
+        self, rows: np.ndarray, envs: np.ndarray, obs: np.ndarray, next_obs: np.ndarray, rewards: np.ndarray
+    ) -> np.ndarray:
+        """Relabel the goals only: the next goal and the reward are recomputed through ``phi`` after sampling."""
+        relabel = np.random.random(len(rows)) < self.relabel_fraction
         if relabel.any():
             obs[relabel, -self.goal_dim :] = uniform_goals(int(relabel.sum()), self.goal_half_range)
-        self.last_relabelled = relabel
-        data = (
-            self._normalize_obs(obs, env),
-            self.actions[batch_inds, env_indices, :],
-            self._normalize_obs(self.next_observations[batch_inds, env_indices, :], env),
-            (self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])).reshape(-1, 1),
-            self._normalize_reward(self.rewards[batch_inds, env_indices].reshape(-1, 1), env),
-            self.state_goal_dims[batch_inds, env_indices],
-            self.next_state_goal_dims[batch_inds, env_indices],
-        )
-        return RepresentationSamples(*tuple(map(self.to_torch, data)))
+        return relabel
+
+    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> RepresentationSamples:  # type: ignore[override]
+        env_indices, data = self._relabelled_rows(batch_inds, env)
+        inputs = (self.state_goal_dims[batch_inds, env_indices], self.next_state_goal_dims[batch_inds, env_indices])
+        return RepresentationSamples(*tuple(map(self.to_torch, (*data, *inputs))))
 
 
 def recompute_through_representation(
@@ -281,3 +263,122 @@ def representation_update(
         samples.observations, samples.actions, next_observations.detach(), samples.dones, rewards.detach()
     )
     return data, loss.item()
+
+
+class RawGoals:
+    """
+    The paper's goals: the goal dims of the state, ``s[goal_indices]``, with the goal spec's ranges.
+
+    The goal space of a HIRO model is one of this or :class:`LearnedGoals`, which share these members;
+    the model asks it, not the goal representation's name, what to store and what to train.
+
+    :param goal_spec: the resolved goal spec
+    :param obs_dim: the flat observation's size
+    """
+
+    representation: GoalRepresentation | None = None
+
+    def __init__(self, goal_spec: GoalSpec, obs_dim: int) -> None:
+        self.low_input = LowLevelInput(goal_spec, obs_dim)
+        self.half_range = goal_spec.half_range
+        self.action_space = goal_spec.goal_space()
+
+    @property
+    def correction_input(self) -> LowLevelInput | None:
+        """The low level's view that the correction applies to the stored windows (``None``: the buffer's own)."""
+        return None
+
+    def buffer_inputs(self, obs: np.ndarray, next_obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """What a relabelling low-level buffer stores of s and s': their goal dims."""
+        return self.low_input.goal_dims(obs), self.low_input.goal_dims(next_obs)
+
+    def default_buffer_class(self, relabel: bool) -> type[ReplayBuffer]:
+        """The low level's buffer class where none is given: HER-style relabelling if ``relabel``, else SB3's."""
+        return GoalRelabelReplayBuffer if relabel else ReplayBuffer
+
+    def buffer_kwargs(self) -> dict[str, Any]:
+        """The low-level buffer's keyword arguments this goal space needs."""
+        return {}
+
+    def train(
+        self, samples: Any, policy: Any, reward_fn: Callable[..., Any], gamma: float, target_noise: Any, loss_fn: Callable
+    ) -> tuple[ReplayBufferSamples, float | None]:
+        """
+        A low-level batch as the level's TD3 update reads it (raw goals: as sampled), after training the
+        goal representation on it, if any.
+
+        :param samples: the sampled batch
+        :param policy: the low level's TD3 policy
+        :param reward_fn: the intrinsic reward
+        :param gamma: the low level's discount
+        :param target_noise: the low level's target policy smoothing noise (std, clip) in [-1, 1] units
+        :param loss_fn: the critic loss
+        :return: the batch, and the representation's loss (``None``: none trained)
+        """
+        return samples, None
+
+    def sync(self) -> None:
+        """Bring the correction's copy up to date before the high level's job starts (raw goals: nothing to do)."""
+
+    def apply_learning_rate(self, progress_remaining: float) -> None:
+        """Set the representation's learning rate from its schedule (raw goals: none)."""
+
+
+class LearnedGoals(RawGoals):
+    """
+    FuN's learned goals: ``phi(s)``, in ``[-1, 1]^d``, trained with the low level (:func:`representation_update`).
+
+    The correction reads a frozen copy of ``phi``, synced when each high-level job starts (:meth:`sync`).
+
+    :param goal_spec: the resolved goal spec
+    :param obs_dim: the flat observation's size
+    :param representation: ``phi``
+    :param frozen: the correction's copy of ``phi``
+    """
+
+    def __init__(self, goal_spec: GoalSpec, obs_dim: int, representation: GoalRepresentation, frozen: th.nn.Module) -> None:
+        self.representation = representation
+        self.frozen = frozen
+        self.low_input = LearnedGoalInput(goal_spec, obs_dim, representation)
+        self._correction_input = LearnedGoalInput(goal_spec, obs_dim, frozen)  # type: ignore[arg-type]
+        self.half_range = np.ones(representation.dim, dtype=np.float32)
+        self.action_space = spaces.Box(-self.half_range, self.half_range, dtype=np.float32)
+        assert representation.optimizer is not None
+        self.schedule = FloatSchedule(representation.optimizer.param_groups[0]["lr"])
+
+    @property
+    def correction_input(self) -> LowLevelInput:
+        """The low level's view that the correction applies to the stored windows: through the frozen ``phi``."""
+        return self._correction_input
+
+    def buffer_inputs(self, obs: np.ndarray, next_obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """What the low-level buffer stores of s and s': ``phi``'s inputs."""
+        assert isinstance(self.low_input, LearnedGoalInput)
+        return self.low_input.representation_input(obs), self.low_input.representation_input(next_obs)
+
+    def default_buffer_class(self, relabel: bool) -> type[ReplayBuffer]:
+        """The low level's buffer class where none is given: one that stores ``phi``'s inputs."""
+        return RepresentationReplayBuffer
+
+    def buffer_kwargs(self) -> dict[str, Any]:
+        """The width of ``phi``'s inputs, which the low-level buffer stores."""
+        return {"input_dim": self.representation.input_dim}
+
+    def train(
+        self, samples: Any, policy: Any, reward_fn: Callable[..., Any], gamma: float, target_noise: Any, loss_fn: Callable
+    ) -> tuple[ReplayBufferSamples, float | None]:
+        """One step of ``phi``'s training rule on a low-level batch; the batch with its goals and rewards through ``phi``."""
+        noise = smoothing_noise(samples.actions.shape, target_noise, samples.actions.device)
+        return representation_update(self.representation, policy, samples, reward_fn, gamma, noise, loss_fn)
+
+    def sync(self) -> None:
+        """Copy ``phi`` into the correction's frozen copy."""
+        with th.no_grad():
+            for src, dst in zip(self.representation.parameters(), self.frozen.parameters(), strict=True):
+                dst.copy_(src)
+
+    def apply_learning_rate(self, progress_remaining: float) -> None:
+        """Set ``phi``'s learning rate from its schedule (SB3's ``progress_remaining``: 1 to 0)."""
+        assert self.representation.optimizer is not None
+        for group in self.representation.optimizer.param_groups:
+            group["lr"] = self.schedule(progress_remaining)

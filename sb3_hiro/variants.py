@@ -26,10 +26,10 @@ from typing import Any
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.common.vec_env import VecNormalize
 
+from sb3_hiro.buffers import HIROReplayBuffer
 from sb3_hiro.goals import INTRINSIC_REWARDS, goal_transition
 
 #: Default std of the pre-training goals, in units of the goal half-range (the paper only says
@@ -88,7 +88,7 @@ def behaviour_log_probs(low_actor: th.nn.Module, low_obs: np.ndarray, scaled_act
     return -((scaled_action - mean) ** 2).sum(-1).astype(np.float32)
 
 
-class GoalRelabelReplayBuffer(ReplayBuffer):
+class GoalRelabelReplayBuffer(HIROReplayBuffer):
     """
     The low level's replay buffer with HER-style goal relabelling (the paper's ablation "With
     lower-level re-labelling": "re-labeling experiences with randomly sampled goals").
@@ -111,6 +111,7 @@ class GoalRelabelReplayBuffer(ReplayBuffer):
     :param relabel_fraction: probability that a sampled transition is relabelled, in [0, 1]
     :param intrinsic_reward: the reward to recompute (``"l2"``, ``"cosine"`` or ``"sparse"``)
     :param sparse_reward_radius: the radius of the ``"sparse"`` reward
+    :param stored_dims: the width of what is stored of s and s' beside the transition (``None``: the goal dim)
     """
 
     state_goal_dims: np.ndarray
@@ -129,19 +130,21 @@ class GoalRelabelReplayBuffer(ReplayBuffer):
         relabel_fraction: float = 0.0,
         intrinsic_reward: str = "l2",
         sparse_reward_radius: float = 1.0,
+        stored_dims: int | None = None,
     ):
-        if optimize_memory_usage:
-            raise ValueError("GoalRelabelReplayBuffer does not support optimize_memory_usage=True")
         if not 0.0 <= relabel_fraction <= 1.0:
             raise ValueError(f"`low_relabel_fraction` must be in [0, 1], got {relabel_fraction!r}")
         make_intrinsic_reward(intrinsic_reward)  # checks the name
-        super().__init__(buffer_size, observation_space, action_space, device, n_envs, False, handle_timeout_termination)
+        super().__init__(
+            buffer_size, observation_space, action_space, device, n_envs, optimize_memory_usage, handle_timeout_termination
+        )
         self.goal_half_range = np.asarray(goal_half_range, dtype=np.float32)
         self.goal_dim = len(self.goal_half_range)
         self.relabel_fraction = float(relabel_fraction)
         self.intrinsic_reward = intrinsic_reward
         self.sparse_reward_radius = sparse_reward_radius
-        self.state_goal_dims = np.zeros((self.buffer_size, self.n_envs, self.goal_dim), dtype=np.float32)
+        width = self.goal_dim if stored_dims is None else stored_dims
+        self.state_goal_dims = np.zeros((self.buffer_size, self.n_envs, width), dtype=np.float32)
         self.next_state_goal_dims = np.zeros_like(self.state_goal_dims)
         #: which transitions of the last sampled batch were relabelled
         self.last_relabelled = np.zeros(0, dtype=bool)
@@ -166,26 +169,37 @@ class GoalRelabelReplayBuffer(ReplayBuffer):
         self.next_state_goal_dims[self.pos] = next_state_goal_dims
         super().add(obs, next_obs, action, reward, done, infos)
 
-    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ReplayBufferSamples:
-        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
-        obs = self.observations[batch_inds, env_indices, :].copy()
-        next_obs = self.next_observations[batch_inds, env_indices, :].copy()
-        rewards = self.rewards[batch_inds, env_indices].reshape(-1, 1).copy()
-        relabel = np.random.random(len(batch_inds)) < self.relabel_fraction
+    def _relabel(
+        self, rows: np.ndarray, envs: np.ndarray, obs: np.ndarray, next_obs: np.ndarray, rewards: np.ndarray
+    ) -> np.ndarray:
+        """Relabel a ``relabel_fraction`` of the sampled transitions in place (goal, next goal, reward); return which."""
+        relabel = np.random.random(len(rows)) < self.relabel_fraction
         if relabel.any():
-            rows, envs = batch_inds[relabel], env_indices[relabel]
+            rows, envs = rows[relabel], envs[relabel]
             state, next_state = self.state_goal_dims[rows, envs], self.next_state_goal_dims[rows, envs]
             goals = uniform_goals(int(relabel.sum()), self.goal_half_range)
             reward_fn = make_intrinsic_reward(self.intrinsic_reward, self.sparse_reward_radius)
             obs[relabel, -self.goal_dim :] = goals
             next_obs[relabel, -self.goal_dim :] = goal_transition(state, goals, next_state)
             rewards[relabel, 0] = reward_fn(state, goals, next_state)
-        self.last_relabelled = relabel
-        data = (
+        return relabel
+
+    def _relabelled_rows(self, batch_inds: np.ndarray, env: VecNormalize | None) -> tuple[np.ndarray, tuple[np.ndarray, ...]]:
+        """The sampled rows' env indices and SB3's five fields, relabelled (:meth:`_relabel`) and normalised."""
+        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
+        obs = self.observations[batch_inds, env_indices, :].copy()
+        next_obs = self.next_observations[batch_inds, env_indices, :].copy()
+        rewards = self.rewards[batch_inds, env_indices].reshape(-1, 1).copy()
+        self.last_relabelled = self._relabel(batch_inds, env_indices, obs, next_obs, rewards)
+        fields = self._transition_rows(
+            batch_inds,
+            env_indices,
             self._normalize_obs(obs, env),
-            self.actions[batch_inds, env_indices, :],
             self._normalize_obs(next_obs, env),
-            (self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])).reshape(-1, 1),
             self._normalize_reward(rewards, env),
         )
+        return env_indices, fields
+
+    def _get_samples(self, batch_inds: np.ndarray, env: VecNormalize | None = None) -> ReplayBufferSamples:
+        _, data = self._relabelled_rows(batch_inds, env)
         return ReplayBufferSamples(*tuple(map(self.to_torch, data)))
