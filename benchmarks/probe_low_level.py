@@ -82,14 +82,13 @@ def main() -> None:
         keys = ("goal_spec", "goal_space", "goal_half_range", "c", "policy_kwargs", "high_policy_kwargs")
         kwargs = {key: getattr(trained, key, None) for key in keys}  # models saved before goal_half_range lack it
     untrained = HIRO("MlpPolicy", args.env, buffer_size=1, high_buffer_size=1, seed=args.seed, **kwargs)
-    models = [("untrained", untrained)] + ([("trained", trained)] if trained is not None else [])
+    models = [("untrained", untrained, None)] + ([("trained", trained, None)] if trained is not None else [])
     if args.steer:
         steered = HIRO("MlpPolicy", args.env, buffer_size=1, high_buffer_size=1, seed=args.seed, **kwargs)
         try:
-            steered._low_level_actions = point_steering_controller(steered)
+            models.append(("steering", steered, point_steering_controller(steered)))
         except ValueError as error:
             parser.error(f"--steer: {error}")
-        models.append(("steering", steered))
     if args.clone:
         cloned = HIRO("MlpPolicy", args.env, buffer_size=1, high_buffer_size=1, seed=args.seed, **kwargs)
         try:
@@ -98,10 +97,11 @@ def main() -> None:
             parser.error(f"--clone: {error}")
         losses = clone_low_level(cloned, controller, args.env, steps=args.clone, seed=args.seed)
         print(f"cloned    low level: behaviour-cloning loss {losses[0]:.3f} -> {losses[-1]:.3f} in {args.clone} steps")
-        models.append(("cloned", cloned))
-    assert all(np.array_equal(model._goal_half_range, untrained._goal_half_range) for _, model in models)
-    for name, model in models:
-        ratios = low_level_probe(model, args.env, args.trials, args.fraction, args.seed)
+        models.append(("cloned", cloned, None))
+    half_range = untrained.resolved_goal_half_range
+    assert all(np.array_equal(model.resolved_goal_half_range, half_range) for _, model, _ in models)
+    for name, model, low_level in models:
+        ratios = low_level_probe(model, args.env, args.trials, args.fraction, args.seed, low_level=low_level)
         print(
             f"{name:9s} low level: x, y distance left after c={model.c} steps / distance asked for: "
             f"mean {ratios.mean():.2f} ± {ratios.std() / np.sqrt(len(ratios)):.2f} (median {np.median(ratios):.2f}, "
@@ -109,8 +109,8 @@ def main() -> None:
         )
     if args.by_dims:
         groups = ANT_GOAL_GROUPS if tuple(untrained.low_input.goal_indices) == tuple(range(15)) else None
-        for name, model in models:
-            by_dims = subgoal_distance_by_dims(model, args.env, groups, seed=args.seed)
+        for name, model, low_level in models:
+            by_dims = subgoal_distance_by_dims(model, args.env, groups, seed=args.seed, low_level=low_level)
             print(
                 f"{name:9s} distance to its own subgoals left at a window's end / at its start: "
                 + ", ".join(f"{group} {ratio:.3f} (start {start:.2f})" for group, (ratio, start) in by_dims.items())

@@ -17,7 +17,8 @@ network can represent, apart from how TD3 learns it.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from typing import TYPE_CHECKING
 
 import gymnasium as gym
@@ -27,7 +28,26 @@ if TYPE_CHECKING:
     from sb3_hiro.hiro import HIRO
 
 
-def low_level_probe(model: HIRO, env_id: str, trials: int = 50, fraction: float = 0.2, seed: int = 0) -> np.ndarray:
+#: a low level: raw ``[state, goal]`` rows and ``deterministic`` to actions scaled to [-1, 1] (``HIRO.low_level_actions``)
+LowLevel = Callable[[np.ndarray, bool], np.ndarray]
+
+
+@contextmanager
+def low_level_replaced(model: HIRO, low_level: LowLevel | None) -> Iterator[None]:
+    """Within the block, ``model``'s hierarchy acts with ``low_level`` in place of its own (``None``: its own)."""
+    if low_level is None:
+        yield
+        return
+    model.low_level_actions = low_level  # type: ignore[method-assign]
+    try:
+        yield
+    finally:
+        del model.low_level_actions  # the instance attribute: the method again
+
+
+def low_level_probe(
+    model: HIRO, env_id: str, trials: int = 50, fraction: float = 0.2, seed: int = 0, low_level: LowLevel | None = None
+) -> np.ndarray:
     """
     How far the low level gets towards fixed x, y subgoals in c steps.
 
@@ -40,6 +60,7 @@ def low_level_probe(model: HIRO, env_id: str, trials: int = 50, fraction: float 
     :param trials: number of subgoals asked for
     :param fraction: the subgoals' x, y offsets are uniform in ``±fraction`` of the goal half-range
     :param seed: seeds the env, its random actions and the subgoals
+    :param low_level: a low level to probe in place of the model's own (e.g. :func:`point_steering_controller`)
     :return: x, y distance left after c steps / x, y distance asked for, one value per trial
     """
     if model.representation is not None:
@@ -51,7 +72,8 @@ def low_level_probe(model: HIRO, env_id: str, trials: int = 50, fraction: float 
         raise ValueError(f"trials must be a positive integer, got {trials!r}")
     if not 0.0 < fraction <= 1.0:
         raise ValueError(f"fraction must be in (0, 1] (a share of the goal half-range), got {fraction!r}")
-    half_range = model._goal_half_range
+    half_range = model.resolved_goal_half_range
+    act = model.low_level_actions if low_level is None else low_level
     env = gym.make(env_id)
     env.action_space.seed(seed)
     rng = np.random.default_rng(seed)
@@ -66,7 +88,7 @@ def low_level_probe(model: HIRO, env_id: str, trials: int = 50, fraction: float 
         for _ in range(model.c):
             obs32 = obs.astype(np.float32)[None]
             goal = (subgoal - model.low_input.goal_dims(obs32)[0])[None]  # h: g_{t+1} = s_t + g_t - s_{t+1}
-            scaled = model._low_level_actions(model.low_input(obs32, goal.astype(np.float32)), explore=False)
+            scaled = act(model.low_input(obs32, goal.astype(np.float32)), True)
             obs, _, terminated, truncated, _ = env.step(model.policy.unscale_action(scaled)[0])
             if terminated or truncated:
                 break
@@ -78,16 +100,16 @@ def low_level_probe(model: HIRO, env_id: str, trials: int = 50, fraction: float 
 
 def point_steering_controller(model: HIRO) -> Callable[[np.ndarray, bool], np.ndarray]:
     """
-    A hand-written low level for the Point agent, in place of ``model._low_level_actions``: turn
+    A hand-written low level for the Point agent, in place of ``model.low_level_actions``: turn
     towards the goal (or away from it and reverse, whichever needs less turning), and drive at the
     speed that reaches it, slowed by the heading error left after this step's turn.
 
     It reads the yaw and the goal from the low level's input rows, so it runs through the same code
-    path as the learned low level (``low_level_probe`` with it leaves about 0.14 of the distance on
-    PointMaze-v0 with ``fraction=0.4``: what is reachable in c = 10 steps of at most 0.2 and 0.25 rad each).
+    path as the learned low level; its probe tells what is reachable in c steps of the agent's bounded
+    speed and turn.
 
     :param model: a HIRO model on a Point task (x, y goals; the agent's qpos x, y, yaw first)
-    :return: a function ``(low_obs, explore) -> actions scaled to [-1, 1]``, like ``_low_level_actions``
+    :return: a function ``(low_obs, deterministic) -> actions scaled to [-1, 1]``, like ``model.low_level_actions``
     """
     from sb3_hiro_envs.agents import PointAgent
 
@@ -102,7 +124,7 @@ def point_steering_controller(model: HIRO) -> Callable[[np.ndarray, bool], np.nd
     def wrap(angle: np.ndarray) -> np.ndarray:
         return (angle + np.pi) % (2 * np.pi) - np.pi
 
-    def actions(low_obs: np.ndarray, explore: bool = False) -> np.ndarray:
+    def actions(low_obs: np.ndarray, deterministic: bool = True) -> np.ndarray:
         yaw, dx, dy = low_obs[:, yaw_index], low_obs[:, -2], low_obs[:, -1]
         angle = wrap(np.arctan2(dy, dx) - yaw)
         reverse = np.abs(angle) > np.pi / 2  # reversing needs less turning
@@ -135,7 +157,7 @@ def clone_low_level(
     network can represent of steering.
 
     :param model: a HIRO model with raw goals
-    :param controller: ``(low_obs, explore) -> actions scaled to [-1, 1]``, as ``point_steering_controller`` returns
+    :param controller: ``(low_obs, deterministic) -> actions scaled to [-1, 1]``, as ``point_steering_controller`` returns
     :param env_id: the Gymnasium ID of its task
     :param steps: Adam steps
     :param samples: number of (state, goal) rows
@@ -146,13 +168,13 @@ def clone_low_level(
     """
     import torch as th
 
-    from sb3_hiro.hiro import _positive
+    from sb3_hiro.arguments import check_positive
 
     if model.representation is not None:
         raise ValueError(f"clone_low_level needs raw goals, got goal_representation={model.goal_representation!r}")
     for name, value in (("steps", steps), ("samples", samples), ("batch_size", batch_size)):
-        _positive(name, value, integer=True)
-    _positive("learning_rate", learning_rate)
+        check_positive(name, value, integer=True)
+    check_positive("learning_rate", learning_rate)
     env = gym.make(env_id)
     env.action_space.seed(seed)
     rng = np.random.default_rng(seed)
@@ -164,10 +186,11 @@ def clone_low_level(
         if terminated or truncated:
             obs, _ = env.reset()
     env.close()
-    goals = rng.normal(0.0, 0.5, (samples, len(model._goal_half_range))) * model._goal_half_range
+    half_range = model.resolved_goal_half_range
+    goals = rng.normal(0.0, 0.5, (samples, len(half_range))) * half_range
     rows = model.low_input(np.stack(states), goals.astype(np.float32))
     inputs = th.as_tensor(rows, device=model.device)
-    targets = th.as_tensor(controller(rows, False), device=model.device)
+    targets = th.as_tensor(controller(rows, True), device=model.device)
     actor = model.policy.actor
     optimizer = th.optim.Adam(actor.parameters(), lr=learning_rate)
     generator = th.Generator().manual_seed(seed)
@@ -202,6 +225,7 @@ def subgoal_distance_by_dims(
     episodes: int = 3,
     deterministic: bool = True,
     seed: int = 0,
+    low_level: LowLevel | None = None,
 ) -> dict[str, tuple[float, float]]:
     """
     The low level's distance to its own subgoals at the end of each window, per group of goal dims.
@@ -220,38 +244,40 @@ def subgoal_distance_by_dims(
     :param episodes: number of episodes
     :param deterministic: both levels without exploration noise (False: with the training noise)
     :param seed: seeds the episodes
+    :param low_level: a low level to act with in place of the model's own (e.g. :func:`point_steering_controller`)
     :return: per group, ``(distance left / distance at the start, mean distance at the start)``
     """
     if model.representation is not None:
         raise ValueError(f"subgoal_distance_by_dims needs raw goals, got goal_representation={model.goal_representation!r}")
     if episodes < 1:
         raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
-    goal_dim = len(model._goal_half_range)
+    goal_dim = len(model.resolved_goal_half_range)
     groups = {"all": tuple(range(goal_dim))} if groups is None else groups
     for name, indices in groups.items():
         if len(indices) == 0 or not all(0 <= int(i) < goal_dim for i in indices):
             raise ValueError(f"groups[{name!r}] must be indices into the {goal_dim} goal dims, got {indices!r}")
     starts: dict[str, list[float]] = {name: [] for name in groups}
     ends: dict[str, list[float]] = {name: [] for name in groups}
-    env = gym.make(env_id, evaluate=True)
-    for episode in range(episodes):
-        obs, _ = env.reset(seed=seed + episode)
-        state, start, done, window = None, True, False, None
-        while not done:
-            action, state = model.predict(obs, state=state, episode_start=np.array([start]), deterministic=deterministic)
-            subgoals, steps = state
-            if steps[0] == 1:  # a new goal: the previous window ended at this obs
-                reached = model.low_input.goal_dims(obs.astype(np.float32))
-                if window is not None:
-                    subgoal, start_state = window
-                    for name, indices in groups.items():
-                        index = list(indices)
-                        starts[name].append(float(np.linalg.norm((subgoal - start_state)[index])))
-                        ends[name].append(float(np.linalg.norm((subgoal - reached)[index])))
-                window = (subgoals[0].copy(), reached)
-            obs, _, terminated, truncated, _ = env.step(action)
-            start, done = False, terminated or truncated
-    env.close()
+    with low_level_replaced(model, low_level):
+        env = gym.make(env_id, evaluate=True)
+        for episode in range(episodes):
+            obs, _ = env.reset(seed=seed + episode)
+            state, start, done, window = None, True, False, None
+            while not done:
+                action, state = model.predict(obs, state=state, episode_start=np.array([start]), deterministic=deterministic)
+                subgoals, steps = state
+                if steps[0] == 1:  # a new goal: the previous window ended at this obs
+                    reached = model.low_input.goal_dims(obs.astype(np.float32))
+                    if window is not None:
+                        subgoal, start_state = window
+                        for name, indices in groups.items():
+                            index = list(indices)
+                            starts[name].append(float(np.linalg.norm((subgoal - start_state)[index])))
+                            ends[name].append(float(np.linalg.norm((subgoal - reached)[index])))
+                    window = (subgoals[0].copy(), reached)
+                obs, _, terminated, truncated, _ = env.step(action)
+                start, done = False, terminated or truncated
+        env.close()
     return {
         name: (float(np.mean(ends[name]) / max(np.mean(starts[name]), 1e-8)), float(np.mean(starts[name]))) for name in groups
     }
@@ -287,7 +313,7 @@ def high_level_goal_saturation(model: HIRO, env_id: str, episodes: int = 2, thre
             subgoals, steps = state
             if steps[0] == 1:  # a goal was set at this step: g = subgoal position - s_t on the goal dims
                 goal = subgoals[0] - model.low_input.goal_dims(obs.astype(np.float32))
-                at_edge.append(np.abs(goal) > threshold * model._goal_half_range)
+                at_edge.append(np.abs(goal) > threshold * model.resolved_goal_half_range)
             obs, _, terminated, truncated, _ = env.step(action)
             start, done = False, terminated or truncated
     env.close()
@@ -303,8 +329,8 @@ def _high_q(model: HIRO, obs: np.ndarray, goals: np.ndarray) -> np.ndarray:
     import torch as th
 
     with th.no_grad():
-        obs_t = model._high_input(obs.astype(np.float32))
-        goals_t = th.as_tensor((goals / model._goal_half_range).astype(np.float32), device=model.device)
+        obs_t = model.high_level_input(obs)
+        goals_t = th.as_tensor((goals / model.resolved_goal_half_range).astype(np.float32), device=model.device)
         q = th.cat(model.high_policy.critic(obs_t, goals_t), dim=1).min(dim=1).values
     return q.cpu().numpy()
 
@@ -327,21 +353,22 @@ def high_level_snapshot(model: HIRO, env_id: str, seed: int = 0) -> dict[str, fl
     :param seed: seeds the episode
     :return: the numbers above
     """
-    if model.goal_representation != "raw" or model._goal_dim < 2:
+    goal_dim = len(model.resolved_goal_half_range)
+    if model.goal_representation != "raw" or goal_dim < 2:
         raise ValueError("high_level_snapshot needs raw goals with x, y as their first two dims")
     env = gym.make(env_id, evaluate=True)
     obs, _ = env.reset(seed=seed)
     obs = np.asarray(obs, dtype=np.float32)
     row: dict[str, float] = {}
-    goal0 = model._high_level_goals(obs[None], explore=False, high_actor=model.high_policy.actor)[0]
+    goal0 = model.high_level_goals(obs[None], deterministic=True)[0]
     row["goal0_x"], row["goal0_y"] = float(goal0[0]), float(goal0[1])
     row["q_goal0"] = float(_high_q(model, obs[None], goal0[None])[0])
-    probes = np.zeros((len(PROBE_DIRECTIONS), model._goal_dim), dtype=np.float32)
+    probes = np.zeros((len(PROBE_DIRECTIONS), goal_dim), dtype=np.float32)
     angles = np.deg2rad(np.asarray(PROBE_DIRECTIONS, dtype=np.float64))
     # the direction at the full half-range: a corner of the x, y box for the diagonals
     unit = np.stack([np.cos(angles), np.sin(angles)], axis=-1)
     unit /= np.abs(unit).max(axis=-1, keepdims=True)
-    probes[:, :2] = unit * model._goal_half_range[:2]
+    probes[:, :2] = unit * model.resolved_goal_half_range[:2]
     q_probes = _high_q(model, np.repeat(obs[None], len(probes), axis=0), probes)
     for direction, q in zip(PROBE_DIRECTIONS, q_probes, strict=True):
         row[f"q_dir{direction}"] = float(q)
@@ -403,8 +430,8 @@ def correction_snapshot(
         raise ValueError("correction_snapshot: the high-level replay buffer is empty")
     count = min(n_windows, size)
     latest = (buffer.pos - 1 - np.arange(count)) % (buffer.buffer_size if buffer.full else max(buffer.pos, 1))
-    windows = buffer._get_windows(latest, model._vec_normalize_env)
-    half_range = th.as_tensor(model._goal_half_range, device=model.device)
+    windows = buffer.windows_at(latest, model.get_vec_normalize_env())
+    half_range = th.as_tensor(model.resolved_goal_half_range, device=model.device)
     achieved = windows.final_goal_dims - windows.state_goal_dims[:, 0]
     with th.no_grad():
         candidates = correction_candidates(

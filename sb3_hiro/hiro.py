@@ -261,14 +261,9 @@ class HIRO(OffPolicyAlgorithm):
         device: th.device | str = "auto",
         _init_setup_model: bool = True,
     ):
-        if isinstance(env, str):
-            # SB3 would make it plainly; a goal-conditioned Dict env (Gymnasium-Robotics) also gets its
-            # info["success"] reported as the info["is_success"] that SB3's evaluation reads
-            made = gym.make(env)
-            env = SuccessInfo(made) if isinstance(made.observation_space, spaces.Dict) else made
         super().__init__(
             policy,
-            env,
+            _made(env),
             learning_rate,
             buffer_size,
             learning_starts,
@@ -290,44 +285,23 @@ class HIRO(OffPolicyAlgorithm):
             supported_action_spaces=None,  # checked below, with a clearer error
             support_multi_env=True,
         )
-        self.goal_spec = goal_spec
-        self.goal_space = goal_space
-        self.goal_half_range = goal_half_range
-        self.c = c
-        self.actor_learning_rate = actor_learning_rate
-        self.high_learning_rate = high_learning_rate
-        self.high_actor_learning_rate = high_actor_learning_rate
-        self.high_buffer_size = high_buffer_size
-        self.high_batch_size = high_batch_size
-        self.high_gamma = high_gamma
-        self.high_train_freq = high_train_freq
-        self.high_gradient_steps = high_gradient_steps
-        self.policy_delay = policy_delay
-        self.target_policy_noise = target_policy_noise
-        self.target_noise_clip = target_noise_clip
-        self.high_target_policy_noise = high_target_policy_noise
-        self.high_target_noise_clip = high_target_noise_clip
-        self.exploration_noise = exploration_noise
-        self.high_exploration_noise = high_exploration_noise
-        self.reward_scale = reward_scale
-        self.correction = correction
-        self.n_correction_samples = n_correction_samples
-        self.correction_std_scale = correction_std_scale
-        self.correction_dtype = correction_dtype
-        self.intrinsic_reward = intrinsic_reward
-        self.sparse_reward_radius = sparse_reward_radius
-        self.low_relabel_fraction = low_relabel_fraction
-        self.low_pretrain_steps = low_pretrain_steps
-        self.pretrain_goal_std_scale = pretrain_goal_std_scale
-        self.freeze_low_level = freeze_low_level
-        self.goal_representation = goal_representation
-        self.representation_dim = representation_dim
-        self.representation_kwargs = representation_kwargs
-        self.critic_loss = critic_loss
-        self.critic_weight_decay = critic_weight_decay
-        self.handle_timeout_termination = handle_timeout_termination
-        self.overlap_high_level = overlap_high_level
-        self.flush_denormal = flush_denormal
+        self.goal_spec, self.goal_space, self.goal_half_range, self.c = goal_spec, goal_space, goal_half_range, c
+        self.actor_learning_rate, self.high_learning_rate = actor_learning_rate, high_learning_rate
+        self.high_actor_learning_rate, self.high_buffer_size = high_actor_learning_rate, high_buffer_size
+        self.high_batch_size, self.high_gamma, self.high_train_freq = high_batch_size, high_gamma, high_train_freq
+        self.high_gradient_steps, self.policy_delay = high_gradient_steps, policy_delay
+        self.target_policy_noise, self.target_noise_clip = target_policy_noise, target_noise_clip
+        self.high_target_policy_noise, self.high_target_noise_clip = high_target_policy_noise, high_target_noise_clip
+        self.exploration_noise, self.high_exploration_noise = exploration_noise, high_exploration_noise
+        self.reward_scale, self.correction, self.n_correction_samples = reward_scale, correction, n_correction_samples
+        self.correction_std_scale, self.correction_dtype = correction_std_scale, correction_dtype
+        self.intrinsic_reward, self.sparse_reward_radius = intrinsic_reward, sparse_reward_radius
+        self.low_relabel_fraction, self.low_pretrain_steps = low_relabel_fraction, low_pretrain_steps
+        self.pretrain_goal_std_scale, self.freeze_low_level = pretrain_goal_std_scale, freeze_low_level
+        self.goal_representation, self.representation_dim = goal_representation, representation_dim
+        self.representation_kwargs, self.critic_loss = representation_kwargs, critic_loss
+        self.critic_weight_decay, self.handle_timeout_termination = critic_weight_decay, handle_timeout_termination
+        self.overlap_high_level, self.flush_denormal = overlap_high_level, flush_denormal
         self.high_policy_kwargs = high_policy_kwargs
         self._n_high_updates = 0
         self._high_update_marker: int | None = None
@@ -900,6 +874,15 @@ class HIRO(OffPolicyAlgorithm):
         high.set_low_level_actor(self.policy.actor)
         high.configure_correction(self.correction, self.correction_dtype, self._goals.correction_input)
         self.replay_buffer, self.high_replay_buffer = low, high
+
+
+def _made(env: GymEnv | str) -> GymEnv:
+    """The env, made if it is an ID: a goal-conditioned Dict env (Gymnasium-Robotics) also reports its
+    ``info["success"]`` as the ``info["is_success"]`` that SB3's evaluation reads."""
+    if not isinstance(env, str):
+        return env
+    made = gym.make(env)
+    return SuccessInfo(made) if isinstance(made.observation_space, spaces.Dict) else made
 
 
 def _mode_dependent(policy: th.nn.Module) -> bool:

@@ -25,8 +25,8 @@ def _point_model(**kwargs) -> HIRO:
 def test_probe_scores_a_steering_controller_near_zero_and_an_untrained_one_near_one() -> None:
     model = _point_model()
     untrained = low_level_probe(model, "PointMaze-v0", trials=20, fraction=0.4, seed=0)
-    model._low_level_actions = point_steering_controller(model)
-    steered = low_level_probe(model, "PointMaze-v0", trials=20, fraction=0.4, seed=0)
+    steering = point_steering_controller(model)
+    steered = low_level_probe(model, "PointMaze-v0", trials=20, fraction=0.4, seed=0, low_level=steering)
     assert untrained.shape == steered.shape == (20,)
     assert untrained.mean() > 0.9
     assert steered.mean() < 0.3
@@ -130,8 +130,8 @@ def test_subgoal_distance_by_dims_sees_a_steering_low_level_close_its_subgoals()
     model.high_policy.actor = _BackAndForth(0.3, 2)
     groups = {"x": (0,), "x, y": (0, 1)}
     untrained = subgoal_distance_by_dims(model, "PointMaze-v0", groups, episodes=1)
-    model._low_level_actions = point_steering_controller(model)
-    steered = subgoal_distance_by_dims(model, "PointMaze-v0", groups, episodes=1)
+    steered = subgoal_distance_by_dims(model, "PointMaze-v0", groups, episodes=1, low_level=point_steering_controller(model))
+    assert "low_level_actions" not in vars(model)  # the model's own low level again
     assert set(steered) == set(groups)
     assert steered["x, y"][1] == pytest.approx(untrained["x, y"][1]) == pytest.approx(0.3 * 5 * np.sqrt(2), rel=1e-3)
     assert untrained["x, y"][0] > 0.9
@@ -151,7 +151,7 @@ def test_subgoal_distance_by_dims_rejects_bad_arguments(kwargs: dict, match: str
 def test_ant_goal_groups_cover_the_full_goal_once() -> None:
     model = HIRO("MlpPolicy", "AntMaze-v0", goal_space="full", buffer_size=100, high_buffer_size=100)
     indices = sorted(i for group in ANT_GOAL_GROUPS.values() for i in group)
-    assert indices == list(range(len(model._goal_half_range))) == list(range(15))
+    assert indices == list(range(len(model.resolved_goal_half_range))) == list(range(15))
 
 
 def test_high_level_snapshot_reads_the_proposal_and_the_probe_directions() -> None:

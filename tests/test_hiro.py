@@ -12,6 +12,7 @@ from stable_baselines3.td3.policies import TD3Policy
 from tiny_env import TinyPointEnv
 
 from sb3_hiro import HIRO
+from sb3_hiro.td3_learner import td3_update
 
 SMALL = dict(policy_kwargs=dict(net_arch=[32, 32]), learning_starts=50, buffer_size=2000, high_buffer_size=500)
 
@@ -366,10 +367,10 @@ def test_target_policy_noise_per_dim_in_each_levels_units():
         high_target_policy_noise=0.3,
         high_target_noise_clip=0.6,
     )
-    low_std, low_clip = model._target_noise["low"]  # TinyPointEnv: actions +-1, goals +-3
+    low_std, low_clip = model.low_learner.target_noise  # TinyPointEnv: actions +-1, goals +-3
     np.testing.assert_allclose(low_std.numpy(), [0.2, 0.05])
     np.testing.assert_allclose(low_clip.numpy(), [0.5, 0.1])
-    high_std, high_clip = model._target_noise["high"]
+    high_std, high_clip = model.high_learner.target_noise
     np.testing.assert_allclose(high_std.numpy(), [0.1, 0.1], rtol=1e-6)
     np.testing.assert_allclose(high_clip.numpy(), [0.2, 0.2], rtol=1e-6)
 
@@ -386,7 +387,7 @@ def test_target_policy_noise_per_dim_in_each_levels_units():
 
     policy.critic_target.forward = spy
     data = ReplayBufferSamples(observations, th.zeros((n, 2)), observations, th.zeros((n, 1)), th.zeros((n, 1)))
-    model._td3_update(policy, data, 0.99, model._target_noise["low"], update_actor=False)
+    td3_update(policy, data, 0.99, model.low_learner.target_noise, False, model.tau, model.critic_loss)
     with th.no_grad():
         noise = seen["actions"] - policy.actor_target(observations)
     assert (noise.abs().amax(dim=0) <= th.tensor([0.5, 0.1]) + 1e-5).all()
@@ -396,8 +397,8 @@ def test_target_policy_noise_per_dim_in_each_levels_units():
 
 def test_default_target_noise_is_the_releases_absolute_value():
     model = make_model()
-    np.testing.assert_allclose(model._target_noise["low"][0].numpy(), [0.2, 0.2])
-    np.testing.assert_allclose(model._target_noise["high"][1].numpy(), [0.5 / 3, 0.5 / 3], rtol=1e-6)
+    np.testing.assert_allclose(model.low_learner.target_noise[0].numpy(), [0.2, 0.2])
+    np.testing.assert_allclose(model.high_learner.target_noise[1].numpy(), [0.5 / 3, 0.5 / 3], rtol=1e-6)
 
 
 def test_loading_for_other_spaces_is_a_clear_error(tmp_path):
@@ -481,7 +482,7 @@ def test_vec_normalize_keeps_goals_windows_and_rewards_raw(tmp_path):
     np.testing.assert_allclose(low.rewards[:m].reshape(-1)[~done], expected[~done], atol=1e-4)
     assert np.all(np.abs(next_obs[:, :2] - obs[:, :2])[~done] <= 1.0 + 1e-5)
     # the networks read normalised states
-    assert not np.allclose(model._network_low_obs(obs[:5]), obs[:5])
+    assert not np.allclose(model._forms.low_network_input(obs[:5]), obs[:5])
 
     # saved with its VecNormalize statistics, the model predicts the same after loading
     env.training = False  # as for an evaluation: the statistics stay as saved
@@ -604,7 +605,7 @@ def test_episode_bursts_update_both_levels_with_the_peers_counts():
     assert model._n_updates == 0 and model._n_high_updates == 0
     for episode in range(1, 4):
         model.learn(25, reset_num_timesteps=False)
-        model._join_high_updates()
+        model._join_high_level()
         assert model._n_updates == 25 * episode
         assert model._n_high_updates == 5 * episode
 
@@ -635,3 +636,46 @@ def test_learn_flushes_denormals_in_both_threads_and_restores_the_setting(flush:
     model.learn(300, callback=Record())
     assert seen == {"main": {flush}, "high": {flush}}
     assert not denormals_flushed()  # as before learn
+
+
+def _high_level_threads() -> list:
+    import threading
+
+    from sb3_hiro.high_level import HIGH_LEVEL_THREAD
+
+    return [thread for thread in threading.enumerate() if thread.name.startswith(HIGH_LEVEL_THREAD)]
+
+
+@pytest.mark.parametrize("interrupt", [KeyboardInterrupt, RuntimeError])
+def test_the_high_level_thread_ends_with_learn_on_return_exception_or_interrupt(interrupt) -> None:
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Stop(BaseCallback):
+        """Raises once the high level has had a background job (past the warm-up)."""
+
+        def _on_step(self) -> bool:
+            if self.model.num_timesteps > 150:
+                raise interrupt("stop")
+            return True
+
+    model = make_model(overlap_high_level=True)
+    model.learn(120)
+    assert model._n_high_updates > 0 and not _high_level_threads()  # returned: the thread ended
+    with pytest.raises(interrupt, match="stop"):
+        model.learn(300, callback=Stop(), reset_num_timesteps=False)
+    assert not _high_level_threads() and not model._high_job.running
+    updates = model._n_high_updates
+    model.learn(100, reset_num_timesteps=False)  # a new learn starts a new thread
+    assert model._n_high_updates > updates and not _high_level_threads()
+
+
+def test_a_failing_high_level_job_raises_from_learn_and_its_thread_ends() -> None:
+    model = make_model(overlap_high_level=True)
+
+    def failing(*args, **kwargs):
+        raise FloatingPointError("high-level update failed")
+
+    model.high_learner.update = failing
+    with pytest.raises(FloatingPointError, match="high-level update failed"):
+        model.learn(300)
+    assert not _high_level_threads()

@@ -90,7 +90,7 @@ def test_learn_trains_phi_with_either_level_schedule(n_envs, overlap):
     assert all(not th.equal(a, b) for a, b in zip(initial, model.representation.parameters(), strict=True))
     # the high level's windows read phi through a frozen copy, synced at each job's launch
     frozen = model.high_replay_buffer.low_input.representation
-    assert frozen is model._frozen_representation and frozen is not model.representation
+    assert frozen is model._goals.frozen and frozen is not model.representation
     assert not any(p.requires_grad for p in frozen.parameters())
 
 
@@ -111,7 +111,7 @@ def test_save_load_restores_phi_and_its_optimiser_exactly(tmp_path):
         assert all(th.equal(value[name], loaded_state[key][name]) for name in value)
     assert isinstance(loaded.replay_buffer, RepresentationReplayBuffer)
     np.testing.assert_array_equal(loaded.replay_buffer.state_goal_dims, model.replay_buffer.state_goal_dims)
-    assert loaded.high_replay_buffer.low_input.representation is loaded._frozen_representation
+    assert loaded.high_replay_buffer.low_input.representation is loaded._goals.frozen
     obs = np.random.default_rng(1).uniform(-3, 3, (5, 4)).astype(np.float32)
     np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0], loaded.predict(obs, deterministic=True)[0])
     loaded.learn(50, reset_num_timesteps=False)

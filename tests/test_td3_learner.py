@@ -17,7 +17,8 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.td3.policies import MultiInputPolicy, TD3Policy
 from torch.nn import functional as F
 
-from sb3_hiro.td3_learner import hand_written_networks, mlp_backward, mlp_forward, mlp_layers, td3_update
+from sb3_hiro.td3_kernels import hand_written_networks, mlp_backward, mlp_forward, mlp_layers
+from sb3_hiro.td3_learner import td3_update
 
 
 class _LinearExtractor(BaseFeaturesExtractor):
@@ -306,7 +307,7 @@ def test_the_hand_written_backward_sees_modules_replaced_after_an_update(change:
 
 
 def test_polyak_update_is_sb3s_bit_for_bit() -> None:
-    from sb3_hiro.td3_learner import polyak_update as foreach_polyak
+    from sb3_hiro.td3_kernels import polyak_update as foreach_polyak
 
     generator = th.Generator().manual_seed(0)
     shapes = [(30, 7), (30,), (1, 30), (1,)]
@@ -338,7 +339,7 @@ def _adam_pair(**kwargs) -> tuple[list[th.nn.Parameter], list[th.nn.Parameter], 
     ],
 )
 def test_adam_step_is_torch_optims_step_bit_for_bit(kwargs: dict) -> None:
-    from sb3_hiro.td3_learner import _fused_adam_direct, adam_step, clear_grads
+    from sb3_hiro.td3_kernels import _fused_adam_direct, adam_step, clear_grads
 
     ours, reference, ours_optimizer, reference_optimizer = _adam_pair(**kwargs)
     direct = kwargs.get("fused", False) and not kwargs.get("amsgrad", False)
@@ -368,7 +369,7 @@ def test_adam_step_is_torch_optims_step_bit_for_bit(kwargs: dict) -> None:
 
 
 def test_adam_step_keeps_the_optimisers_hooks() -> None:
-    from sb3_hiro.td3_learner import _fused_adam_direct, adam_step
+    from sb3_hiro.td3_kernels import _fused_adam_direct, adam_step
 
     ours, _, optimizer, _ = _adam_pair(lr=1e-3, fused=True)
     calls = []
@@ -384,7 +385,7 @@ def test_adam_step_keeps_the_optimisers_hooks() -> None:
 
 def test_hiro_levels_take_the_direct_adam_step() -> None:
     from sb3_hiro import HIRO
-    from sb3_hiro.td3_learner import _fused_adam_direct
+    from sb3_hiro.td3_kernels import _fused_adam_direct
 
     model = HIRO("MlpPolicy", "PointMaze-v0", buffer_size=100, high_buffer_size=100)
     for policy in (model.policy, model.high_policy):
