@@ -10,7 +10,7 @@
 # clipped), and all of the peer's settings at once; GROUP "followup": the burst row and GROUP "peer";
 # GROUP "hold": changes of the high level's learning meant to keep a solution once found;
 # GROUP "low": changes meant to keep the low level stationary (a found solution is a pairing of both
-# levels, benchmarks/swap_levels.py); its runs keep the model of every evaluation (--checkpoint);
+# levels, benchmarks/analysis/swap_levels.py); its runs keep the model of every evaluation (--checkpoint);
 # GROUP "peer_nets": all of the peer's settings together with its [300, 300] networks (both levels), the
 # one setting the "peer" group left out for speed; GROUP "peer_nets_split": the [300, 300] networks with the
 # peer's exploration alone (both levels' noise 1.0), and with all of its other settings but that exploration.

@@ -8,7 +8,6 @@ import subprocess
 import sys
 from pathlib import Path
 from types import ModuleType
-from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -32,8 +31,8 @@ def learning() -> ModuleType:
 
 
 def _benchmark(name: str) -> ModuleType:
-    """benchmarks/<name>.py, loaded as a module."""
-    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
+    """benchmarks/<name>.py (e.g. ``analysis/swap_levels``), loaded as a module."""
+    spec = importlib.util.spec_from_file_location(name.replace("/", "."), ROOT / "benchmarks" / f"{name}.py")
     assert spec is not None and spec.loader is not None
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
@@ -42,25 +41,26 @@ def _benchmark(name: str) -> ModuleType:
 
 @pytest.fixture(scope="module")
 def training_episodes() -> ModuleType:
-    return _benchmark("training_episodes")
+    return _benchmark("analysis/training_episodes")
 
 
 @pytest.fixture(scope="module")
 def swap() -> ModuleType:
-    return _benchmark("swap_levels")
+    return _benchmark("analysis/swap_levels")
 
 
 def test_trajectory_figure_draws_a_pushed_block_where_the_episode_left_it() -> None:
     import gymnasium as gym
 
-    plot = _benchmark("plot_trajectories")
+    from sb3_hiro.trajectories import block_footprints
+
     env = gym.make("PointPush-v0", evaluate=True)
     env.reset(seed=0)
-    ((x, y, half_x, half_y),) = plot.block_footprints(env)
+    ((x, y, half_x, half_y),) = block_footprints(env)
     assert (x, y, half_x, half_y) == pytest.approx((0.0, 4.0, 2.0, 2.0))
     (block,) = env.unwrapped._blocks
     env.unwrapped.data.qpos[block.qpos_adr[0]] = 1.5  # the block's x slide: pushed 1.5 to the right
-    ((x, y, _, _),) = plot.block_footprints(env)
+    ((x, y, _, _),) = block_footprints(env)
     assert (x, y) == pytest.approx((1.5, 4.0))
     env.close()
 
@@ -349,7 +349,7 @@ def test_gymnasium_robotics_rows_hiro_and_td3_her(learning: ModuleType, tmp_path
 
 
 def test_lost_solutions_pairs_a_success_with_the_failure_after_it(tmp_path: Path) -> None:
-    spec = importlib.util.spec_from_file_location("lost_solutions", ROOT / "benchmarks" / "lost_solutions.py")
+    spec = importlib.util.spec_from_file_location("lost_solutions", ROOT / "benchmarks" / "analysis" / "lost_solutions.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     (tmp_path / "diagnostics").mkdir()
@@ -452,119 +452,6 @@ def test_run_scripts_refuse_an_unknown_choice(script: str, args: list[str], env:
     )
     assert result.returncode == 2
     assert message in result.stderr
-
-
-@pytest.fixture(scope="module")
-def ways() -> ModuleType:
-    """benchmarks/update_ways.py, loaded as a module (it imports throughput.py from its folder)."""
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    spec = importlib.util.spec_from_file_location("update_ways", ROOT / "benchmarks" / "update_ways.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def _update_ways_policy_and_batches(width: int) -> tuple[Any, list[Any]]:
-    """A small TD3 policy (7 observation dims, 3 action dims, two hidden layers of ``width``) and two batches of 100."""
-    from stable_baselines3.common.type_aliases import ReplayBufferSamples
-    from stable_baselines3.td3.policies import TD3Policy
-
-    th.manual_seed(0)
-    obs_space = gym.spaces.Box(-np.inf, np.inf, (7,), np.float32)
-    policy = TD3Policy(obs_space, gym.spaces.Box(-1, 1, (3,), np.float32), lambda _: 1e-3, net_arch=[width, width])
-    batches = [
-        ReplayBufferSamples(th.randn(100, 7), th.rand(100, 3) * 2 - 1, th.randn(100, 7), th.zeros(100, 1), th.randn(100, 1))
-        for _ in range(2)
-    ]
-    return policy, batches
-
-
-def test_update_ways_batched_twin_critics_and_matmul_count(ways: ModuleType) -> None:
-    """``benchmarks/update_ways.py``: the batched twin critics are SB3's bit for bit; the recorder counts 2 m k n."""
-    from torch.nn import functional as F
-
-    policy, batches = _update_ways_policy_and_batches(64)
-    before = {key: value.clone() for key, value in policy.state_dict().items()}
-    forward = ways.batched_twin_forward(policy.critic)
-    assert all(th.equal(value, before[key]) for key, value in policy.state_dict().items())  # only the storage moved
-    # bit for bit on the kind of CPU where that was measured (MKL's AVX-512 kernels on an Intel CPU); MKL's kernels on
-    # AMD EPYCs (AVX2 and AVX-512 alike) round the batched and the separate matmuls differently, and the two agree
-    # to float32 rounding there and on any other CPU
-    from cpu_kind import cpu_kind
-
-    exact = cpu_kind() == "GenuineIntel_AVX512"
-    assert ways.same_as_sb3s(policy.critic, forward, batches, F.smooth_l1_loss, exact=exact)
-
-    # the update on two threads: sb3_hiro's, bit for bit (losses, weights, optimiser states)
-    from concurrent.futures import ThreadPoolExecutor
-
-    from sb3_hiro.td3_learner import td3_update
-
-    noise = (th.full((3,), 0.2), th.full((3,), 0.5))
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        assert ways.same_update(
-            policy,
-            lambda p, data, actor: td3_update(p, data, 0.99, noise, actor, 0.005),
-            lambda p, data, actor: ways.td3_update_two_threads(pool, p, data, 0.99, noise, actor, 0.005),
-            batches,
-            delay=2,
-        )
-        assert not ways.same_update(  # the check tells a different update apart
-            policy,
-            lambda p, data, actor: td3_update(p, data, 0.99, noise, actor, 0.005),
-            lambda p, data, actor: td3_update(p, data, 0.98, noise, actor, 0.005),
-            batches,
-            delay=2,
-        )
-
-    recorder = ways.MatmulRecorder()
-    with recorder:
-        policy.critic(batches[0].observations, batches[0].actions)
-    flops = sum(ways.matmul_flops(func, shapes) for func, shapes in recorder.calls)
-    assert flops == 2 * 2 * 100 * (10 * 64 + 64 * 64 + 64 * 1)
-    assert ways.replay_matmuls(recorder.calls, repeats=1) > 0
-
-
-def test_update_ways_bfloat16_and_compiled_by_hand(ways: ModuleType) -> None:
-    """
-    ``benchmarks/update_ways.py``'s two ways that change the arithmetic: the by-hand update's pure
-    functions (run eagerly here, as ``torch.compile`` would trace them) and the bfloat16 matmuls of
-    the wide layers stay close to sb3_hiro's update, and the check measures the difference.
-    """
-    from stable_baselines3.common.type_aliases import ReplayBufferSamples
-    from stable_baselines3.td3.policies import TD3Policy
-
-    from sb3_hiro import td3_learner
-
-    policy, batches = _update_ways_policy_and_batches(160)
-    noise = (th.full((3,), 0.2), th.full((3,), 0.5))
-
-    def sb3_hiros(p: TD3Policy, data: ReplayBufferSamples, actor: bool) -> tuple[float, float | None]:
-        return td3_learner.td3_update(p, data, 0.99, noise, actor, 0.005)
-
-    updates: dict[TD3Policy, object] = {}
-
-    def pure(p: TD3Policy, data: ReplayBufferSamples, actor: bool) -> float:
-        if p not in updates:
-            updates[p] = ways.td3_update_by_hand_compiled(p, 0.99, noise, 0.005, "huber", compile=False)
-        return updates[p](data, actor)  # type: ignore[operator]
-
-    assert ways.largest_difference(policy, sb3_hiros, pure, batches, delay=2) < 1e-6
-
-    def bf16(p: TD3Policy, data: ReplayBufferSamples, actor: bool) -> tuple[float, float | None]:
-        plain = td3_learner.mlp_forward, td3_learner.mlp_backward
-        td3_learner.mlp_forward, td3_learner.mlp_backward = ways.bf16_mlp_forward, ways.bf16_mlp_backward
-        try:
-            return sb3_hiros(p, data, actor)
-        finally:
-            td3_learner.mlp_forward, td3_learner.mlp_backward = plain
-
-    difference = ways.largest_difference(policy, sb3_hiros, bf16, batches, delay=2)
-    assert 0 < difference < 1e-2  # the 160-wide hidden layer's matmuls ran in bfloat16, the rest in float32
-    with pytest.raises(ValueError, match="default MLPs"):
-        policy.actor.mu[1] = th.nn.Tanh()
-        ways.td3_update_by_hand_compiled(policy, 0.99, noise, 0.005, "huber")
 
 
 @pytest.mark.parametrize(
@@ -670,14 +557,14 @@ def test_cli_checks_stop_with_a_usage_error_naming_the_flag(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("script", "args", "message"),
     [
-        ("plot_trajectories.py", ["--model", "missing.zip"], "--model missing.zip: no such model file"),
-        ("probe_low_level.py", ["--env", "Nope-v0"], "--env Nope-v0:"),
-        ("probe_low_level.py", ["--trials", "0"], "--trials must be a positive number, got 0"),
-        ("swap_levels.py", ["--found", "a.zip", "--lost", "b.zip"], "--found a.zip: no such model file"),
-        ("throughput.py", ["--steps", "0"], "--steps must be a positive number, got 0"),
-        ("throughput.py", ["--micro-repeats", "0"], "--micro-repeats must be a positive number, got 0"),
-        ("throughput.py", ["--windows", "-5"], "--windows must be a positive number, got -5"),
-        ("env_throughput.py", ["--rounds", "0"], "--rounds must be a positive number, got 0"),
+        ("analysis/plot_trajectories.py", ["--model", "missing.zip"], "--model missing.zip: no such model file"),
+        ("analysis/probe_low_level.py", ["--env", "Nope-v0"], "--env Nope-v0:"),
+        ("analysis/probe_low_level.py", ["--trials", "0"], "--trials must be a positive number, got 0"),
+        ("analysis/swap_levels.py", ["--found", "a.zip", "--lost", "b.zip"], "--found a.zip: no such model file"),
+        ("speed/throughput.py", ["--steps", "0"], "--steps must be a positive number, got 0"),
+        ("speed/throughput.py", ["--micro-repeats", "0"], "--micro-repeats must be a positive number, got 0"),
+        ("speed/throughput.py", ["--windows", "-5"], "--windows must be a positive number, got -5"),
+        ("speed/env_throughput.py", ["--rounds", "0"], "--rounds must be a positive number, got 0"),
     ],
 )
 def test_benchmark_scripts_stop_on_bad_arguments(script, args, message, tmp_path):

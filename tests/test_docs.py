@@ -88,7 +88,7 @@ def tiny(command: str) -> str:
             command = command.replace(seeds.group(0), f"--seeds {seeds.group(1).split()[0]}", 1)
         command = _set(command, "--probe-trials", "1")
         command = _set(command, "--best-episodes", "1")
-    elif "benchmarks/throughput.py" in command:
+    elif "benchmarks/speed/throughput.py" in command:
         for flag, value in (
             ("--steps", "50"),
             ("--warmup", "50"),
@@ -100,10 +100,10 @@ def tiny(command: str) -> str:
     elif "benchmarks/update_ways.py" in command:
         for flag, value in (("--updates", "5"), ("--repeats", "1"), ("--warmup", "200")):
             command = _set(command, flag, value)
-    elif "benchmarks/env_throughput.py" in command:
+    elif "benchmarks/speed/env_throughput.py" in command:
         for flag, value in (("--steps", "200"), ("--point-steps", "200"), ("--rounds", "1")):
             command = _set(command, flag, value)
-    elif "benchmarks/probe_low_level.py" in command:
+    elif "benchmarks/analysis/probe_low_level.py" in command:
         command = _set(command, "--trials", "2")
         command = _set(command, "--clone", "20", add=False)
     elif "benchmarks/peer_differences.sh" in command or "benchmarks/point_at_scale.sh" in command:
@@ -115,7 +115,7 @@ def tiny(command: str) -> str:
     elif "benchmarks/dict_envs.sh" in command:
         sizes = "SEEDS=0 STEPS=300 EVAL_FREQ=300 ANT_STEPS=300 ANT_EVAL_FREQ=300 EVAL_EPISODES=1 BEST_EPISODES=1"
         command = f"{sizes} {command}"
-    elif "benchmarks/plot_trajectories.py" in command:
+    elif "benchmarks/analysis/plot_trajectories.py" in command:
         command = _set(command, "--episodes", "1")
     return command
 

@@ -10,7 +10,7 @@ those that start in the ``--diagnose-region``). It also writes them to ``<out>/l
 
 Usage::
 
-    python benchmarks/lost_solutions.py --out results/peer_differences
+    python benchmarks/analysis/lost_solutions.py --out results/peer_differences
 """
 
 from __future__ import annotations

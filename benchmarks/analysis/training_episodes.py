@@ -11,7 +11,7 @@ from the observation's target dims, below the task's success distance: the paper
 
 Usage::
 
-    python benchmarks/training_episodes.py --env PointPush-v0 \
+    python benchmarks/analysis/training_episodes.py --env PointPush-v0 \
         --buffer results/pointpush_1m/checkpoints/hiro_peer_all_300_seed0_replay_buffer.pkl \
         --out results/pointpush_1m/training_episodes_seed0.csv
 

@@ -18,11 +18,11 @@ the Ant's 15 goal dims in x, y / z / orientation / joints).
 
 Usage::
 
-    python benchmarks/probe_low_level.py --model results/antmaze/models/hiro_seed0.zip --env AntMaze-v0
-    python benchmarks/probe_low_level.py --model results/pointmaze/models/hiro_seed0.zip --env PointMaze-v0 \
+    python benchmarks/analysis/probe_low_level.py --model results/antmaze/models/hiro_seed0.zip --env AntMaze-v0
+    python benchmarks/analysis/probe_low_level.py --model results/pointmaze/models/hiro_seed0.zip --env PointMaze-v0 \
         --fraction 0.4 --steer --clone 6000
-    python benchmarks/probe_low_level.py --env AntMaze-v0 --goal-space xy --fraction 0.05   # untrained only
-    python benchmarks/probe_low_level.py --model results/antmaze/models/hiro_seed0.zip --env AntMaze-v0 --by-dims
+    python benchmarks/analysis/probe_low_level.py --env AntMaze-v0 --goal-space xy --fraction 0.05   # untrained only
+    python benchmarks/analysis/probe_low_level.py --model results/antmaze/models/hiro_seed0.zip --env AntMaze-v0 --by-dims
 """
 
 from __future__ import annotations

@@ -9,13 +9,14 @@ the speed of the batched correction against a loop over candidates.
 
 Usage::
 
-    python benchmarks/throughput.py --env AntMaze-v0 --steps 3000 --repeats 3 --out results/throughput
+    python benchmarks/speed/throughput.py --env AntMaze-v0 --steps 3000 --repeats 3 --out results/throughput
 
 It writes ``throughput.csv`` (one row per repeat and algorithm) and ``breakdown.csv`` there, and prints
 the low-level TD3 update's FLOPs and rate against this core's fp32 matmul rate. ``--one-core`` pins
 the process to one core with one torch thread (several seeds sharing a machine)::
 
-    python benchmarks/throughput.py --env AntMaze-v0 --steps 3000 --repeats 3 --one-core --out results/throughput_one_core
+    python benchmarks/speed/throughput.py --env AntMaze-v0 --steps 3000 --repeats 3 --one-core \\
+        --out results/throughput_one_core
 
 ``--sequential-too`` also times HIRO on the release's sequential schedule (``overlap_high_level=False``) in
 each repeat: on one core the background thread has no core of its own. Each HIRO timing also gives
@@ -45,8 +46,7 @@ import torch as th
 from stable_baselines3 import TD3
 from stable_baselines3.common.noise import NormalActionNoise
 
-import sb3_hiro  # registers the envs
-import sb3_hiro.buffers
+import sb3_hiro  # noqa: F401  (registers the envs)
 from sb3_hiro import HIRO, candidate_log_probs, correction_candidates, off_policy_correction, td3_learner
 from sb3_hiro.cli import check_env_id, check_positive
 from sb3_hiro.td3_learner import critic_weights_frozen
@@ -149,13 +149,9 @@ def hiro_breakdown(env_id: str, warmup: int, steps: int, seed: int) -> dict[str,
     buffer = model.high_replay_buffer
     buffer.sample_windows = timers.wrap("high-level sample", buffer.sample_windows)  # type: ignore[method-assign]
     model.replay_buffer.sample = timers.wrap("low-level sample", model.replay_buffer.sample)  # type: ignore[method-assign]
-    correction = sb3_hiro.buffers.off_policy_correction
-    sb3_hiro.buffers.off_policy_correction = timers.wrap("correction", correction)
+    buffer.relabel = timers.wrap("correction", buffer.relabel)  # type: ignore[method-assign]
     start = time.perf_counter()
-    try:
-        model.learn(steps, reset_num_timesteps=False)
-    finally:
-        sb3_hiro.buffers.off_policy_correction = correction
+    model.learn(steps, reset_num_timesteps=False)
     total = time.perf_counter() - start
     parts = dict(timers.total)
     parts["collection and other overhead"] = total - sum(parts.values())

@@ -4,7 +4,7 @@ Random actions (drawn beforehand, so the timing is the env's), one env made with
 (so with its TimeLimit and checker wrappers), reset at the episode's end. Rounds alternate the envs to
 even out the noise of a shared machine; the best round of each env is kept.
 
-    python benchmarks/env_throughput.py [--steps 5000] [--point-steps 50000] [--rounds 3]
+    python benchmarks/speed/env_throughput.py [--steps 5000] [--point-steps 50000] [--rounds 3]
 """
 
 from __future__ import annotations

@@ -13,9 +13,9 @@ evaluation that fell below it.
 
 Usage::
 
-    python benchmarks/swap_levels.py --runs results/x --episodes 10 --out results/x/swap_levels.csv
-    python benchmarks/swap_levels.py --after-success results/x --episodes 10 --out results/x/swap_next.csv
-    python benchmarks/swap_levels.py --env PointMaze-v0 --found results/x/checkpoints/hiro_seed0_step50000.zip \\
+    python benchmarks/analysis/swap_levels.py --runs results/x --episodes 10 --out results/x/swap_levels.csv
+    python benchmarks/analysis/swap_levels.py --after-success results/x --episodes 10 --out results/x/swap_next.csv
+    python benchmarks/analysis/swap_levels.py --env PointMaze-v0 --found results/x/checkpoints/hiro_seed0_step50000.zip \\
         --lost results/x/checkpoints/hiro_seed0_step75000.zip --episodes 20 --out results/x/swap_seed0.csv
 """
 
@@ -25,15 +25,11 @@ import argparse
 import csv
 import itertools
 import os
-import sys
 from pathlib import Path
-
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-
-from learning import evaluate
 
 from sb3_hiro import HIRO
 from sb3_hiro.cli import check_env_id, check_model_file, check_positive
+from sb3_hiro.evaluation import evaluate, make_env
 
 
 def paired(high_path: str, low_path: str) -> HIRO:
@@ -44,13 +40,13 @@ def paired(high_path: str, low_path: str) -> HIRO:
 
 
 def plot(args: argparse.Namespace, pairings: list[tuple[str, str, str]]) -> None:
-    """Each pairing's first evaluation episode (the reset seed ``learning.evaluate`` gives it), on the maze."""
+    """Each pairing's first evaluation episode (the reset seed ``sb3_hiro.evaluation.evaluate`` gives it), on the maze."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from learning import make_env
-    from plot_trajectories import draw_episode
+
+    from sb3_hiro.trajectories import draw_episode
 
     fig, axes = plt.subplots(2, 2, figsize=(8.4, 8.4))
     for ax, (title, high_path, low_path) in zip(axes.flat, pairings, strict=True):

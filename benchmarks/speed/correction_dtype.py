@@ -8,7 +8,7 @@ milliseconds per correction of a batch of ``--batch-size`` windows.
 
 Usage::
 
-    python benchmarks/correction_dtype.py --model results/pointmaze_1m/checkpoints/hiro_seed0.zip \\
+    python benchmarks/speed/correction_dtype.py --model results/pointmaze_1m/checkpoints/hiro_seed0.zip \\
         --buffer results/pointmaze_1m/checkpoints/hiro_seed0_replay_buffer.pkl
 """
 

@@ -10,7 +10,7 @@ denormal values in each level's parameters and Adam states, then times a fused A
 
 Usage::
 
-    python benchmarks/denormals.py --model results/pointmaze_1m/checkpoints/hiro_seed0_step200000.zip
+    python benchmarks/speed/denormals.py --model results/pointmaze_1m/checkpoints/hiro_seed0_step200000.zip
 """
 
 from __future__ import annotations
