@@ -77,7 +77,7 @@ def adam_step(optimizer: th.optim.Optimizer) -> None:
     """
     ``optimizer.step()``, for a fused Adam with one call of its kernel: ``torch.optim``'s step
     gathers the same lists of tensors and calls the same kernel (``torch._fused_adam_``) with the
-    same arguments, bit for bit (tested), through about 0.2 ms of Python per step. Any other
+    same arguments, bit for bit (tested), through a layer of Python per step. Any other
     optimiser, a fused Adam with hooks, several groups or AMSGrad, and the first step of a
     parameter (which creates its state) go through ``optimizer.step()`` itself.
 

@@ -25,7 +25,6 @@ from typing import Any
 
 import numpy as np
 import torch as th
-from gymnasium import spaces
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.common.vec_env import VecNormalize
 
@@ -100,18 +99,14 @@ class GoalRelabelReplayBuffer(HIROReplayBuffer):
 
     The goal is the last ``goal_dim`` entries of the low level's input ``[state, goal]``.
 
-    :param buffer_size: maximum number of transitions (per env)
-    :param observation_space: the low level's input space
-    :param action_space: the env's action space
-    :param device: PyTorch device of the samples
-    :param n_envs: number of parallel envs
-    :param optimize_memory_usage: not supported (must be False)
-    :param handle_timeout_termination: treat time-limit ends as non-terminal
+    :param args: :class:`sb3_hiro.buffers.HIROReplayBuffer`'s arguments (SB3's ``ReplayBuffer``'s): the size,
+        the low level's input space, the env's action space, ...
     :param goal_half_range: the goal half-range, shape (G,)
     :param relabel_fraction: probability that a sampled transition is relabelled, in [0, 1]
     :param intrinsic_reward: the reward to recompute (``"l2"``, ``"cosine"`` or ``"sparse"``)
     :param sparse_reward_radius: the radius of the ``"sparse"`` reward
     :param stored_dims: the width of what is stored of s and s' beside the transition (``None``: the goal dim)
+    :param kwargs: :class:`sb3_hiro.buffers.HIROReplayBuffer`'s keyword arguments
     """
 
     state_goal_dims: np.ndarray
@@ -119,25 +114,18 @@ class GoalRelabelReplayBuffer(HIROReplayBuffer):
 
     def __init__(
         self,
-        buffer_size: int,
-        observation_space: spaces.Space,
-        action_space: spaces.Space,
-        device: th.device | str = "auto",
-        n_envs: int = 1,
-        optimize_memory_usage: bool = False,
-        handle_timeout_termination: bool = True,
+        *args: Any,
         goal_half_range: Sequence[float] | np.ndarray = (1.0,),
         relabel_fraction: float = 0.0,
         intrinsic_reward: str = "l2",
         sparse_reward_radius: float = 1.0,
         stored_dims: int | None = None,
+        **kwargs: Any,
     ):
         if not 0.0 <= relabel_fraction <= 1.0:
             raise ValueError(f"`low_relabel_fraction` must be in [0, 1], got {relabel_fraction!r}")
         make_intrinsic_reward(intrinsic_reward)  # checks the name
-        super().__init__(
-            buffer_size, observation_space, action_space, device, n_envs, optimize_memory_usage, handle_timeout_termination
-        )
+        super().__init__(*args, **kwargs)
         self.goal_half_range = np.asarray(goal_half_range, dtype=np.float32)
         self.goal_dim = len(self.goal_half_range)
         self.relabel_fraction = float(relabel_fraction)

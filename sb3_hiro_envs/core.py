@@ -213,7 +213,7 @@ class HIROMujocoEnv(MujocoEnv):
 
         :param action: The action given to ``step``.
         """
-        shape = action.shape if isinstance(action, np.ndarray) else np.shape(action)  # np.shape: 0.3 us more a step
+        shape = action.shape if isinstance(action, np.ndarray) else np.shape(action)  # np.shape costs more a step
         if shape != self.action_space.shape:
             raise ValueError(
                 f"action of shape {shape} for an action space of shape {self.action_space.shape} ({self.action_space})"

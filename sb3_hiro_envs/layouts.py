@@ -30,7 +30,7 @@ def _static_box(worldbody: ET.Element, name: str, pos: tuple[float, float, float
     """A fixed box in a body of its own (no joint, so welded to the world).
 
     Physically the same as a geom of the world body, but MuJoCo's broadphase then culls it per body, which
-    makes a step of the ant in a maze about 8% cheaper than with all walls in the world body.
+    makes a step of the ant in a maze cheaper than with all walls in the world body.
     """
     body = ET.SubElement(worldbody, "body", name=f"{name}_body", pos=f"{pos[0]:g} {pos[1]:g} {pos[2]:g}")
     ET.SubElement(body, "geom", name=name, type="box", pos="0 0 0", **attributes)

@@ -679,3 +679,23 @@ def test_a_failing_high_level_job_raises_from_learn_and_its_thread_ends() -> Non
     with pytest.raises(FloatingPointError, match="high-level update failed"):
         model.learn(300)
     assert not _high_level_threads()
+
+
+def test_the_low_levels_normalised_input_is_vec_normalizes_own_normalisation_of_the_state() -> None:
+    """Under VecNormalize, the low level reads [state part of normalize_obs(s), g]: its goal stays in goal units."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from sb3_hiro import GoalSpec
+
+    env = VecNormalize(make_vec_env(TinyPointEnv, n_envs=1, seed=0), norm_obs=True)
+    spec = GoalSpec(goal_indices=(0, 1), goal_half_range=(3.0, 3.0), hidden_indices=(3,), zeroed_indices=(0,))
+    model = HIRO("MlpPolicy", env, goal_spec=spec, seed=0, c=5, **SMALL)
+    model.learn(100)  # VecNormalize's statistics move away from 0 and 1
+    rng = np.random.default_rng(0)
+    obs = rng.uniform(-5, 5, (6, 4)).astype(np.float32)
+    goal = rng.uniform(-3, 3, (6, 2)).astype(np.float32)
+    expected = model.low_input(env.normalize_obs(obs), goal)
+    np.testing.assert_allclose(model._forms.low_network_input(model.low_input(obs, goal)), expected, rtol=1e-6, atol=1e-6)
+    assert np.all(expected[:, 0] == 0)  # a zeroed dim stays 0
+    tensor = model._forms.low_network_input(th.as_tensor(model.low_input(obs, goal)))
+    np.testing.assert_allclose(tensor.numpy(), expected, rtol=1e-6, atol=1e-6)

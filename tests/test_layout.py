@@ -5,6 +5,7 @@ from __future__ import annotations
 import ast
 import importlib
 import pkgutil
+import re
 from pathlib import Path
 
 import pytest
@@ -88,3 +89,30 @@ def test_the_package_has_no_import_cycle() -> None:
     for module in modules:
         visit(module, (module,))
         importlib.import_module(module)
+
+
+def _documented_parameters(node: ast.FunctionDef | ast.ClassDef) -> tuple[list[str], list[str]] | None:
+    """A function's (or a class's ``__init__``'s) ``:param`` names and its parameters, if it documents any."""
+    doc = ast.get_docstring(node)
+    names = re.findall(r"^\s*:param (\w+):", doc or "", flags=re.M)
+    function = node
+    if isinstance(node, ast.ClassDef):
+        function = next((n for n in node.body if isinstance(n, ast.FunctionDef) and n.name == "__init__"), None)
+    if not names or function is None:
+        return None
+    arguments = function.args
+    parameters = [a.arg for a in (*arguments.posonlyargs, *arguments.args) if a.arg not in ("self", "cls")]
+    parameters += [arguments.vararg.arg] if arguments.vararg else []
+    parameters += [a.arg for a in arguments.kwonlyargs] + ([arguments.kwarg.arg] if arguments.kwarg else [])
+    return names, parameters
+
+
+def test_param_lines_name_the_parameters_in_signature_order() -> None:
+    wrong = []
+    for path in sorted(PACKAGE.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.ClassDef)) and (found := _documented_parameters(node)):
+                names, parameters = found
+                if names != [name for name in parameters if name in names] or not set(names) <= set(parameters):
+                    wrong.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.name}: {names} for {parameters}")
+    assert not wrong, wrong
