@@ -362,12 +362,10 @@ class HIRO(OffPolicyAlgorithm):
             policy_kwargs if self.high_policy_kwargs is None else {**POLICY_DEFAULTS, **self.high_policy_kwargs}
         )
         low_policy_class = MlpPolicy if self._forms.layout is not None else self.policy_class
-        low = low_policy_class(self.low_observation_space, self.action_space, self.lr_schedule, **policy_kwargs).to(
-            self.device
-        )
+        low = low_policy_class(self.low_observation_space, self.action_space, self.lr_schedule, **policy_kwargs)
         high_lr = self.learning_rate if self.high_learning_rate is None else self.high_learning_rate
         high = self.policy_class(self.observation_space, self.goal_action_space, FloatSchedule(high_lr), **high_policy_kwargs)
-        return low, high.to(self.device)
+        return low.to(self.device), high.to(self.device)
 
     def _make_buffers(self) -> None:
         """The low level's buffer of transitions (a variant's class where one is on) and the high level's of windows."""
@@ -592,7 +590,7 @@ class HIRO(OffPolicyAlgorithm):
             self._high_update_marker = None  # the high-level update schedule restarts with num_timesteps
         if self._windows is None or self._last_obs is not last_obs:
             obs_dim, goal_dim = int(self._forms.flat_space.shape[0]), len(self._goals.half_range)
-            self._windows = Windows.empty(self.n_envs, goal_dim, obs_dim, self.c, self.action_space.shape)
+            self._windows = Windows.fresh(self.n_envs, goal_dim, obs_dim, self.c, self.action_space.shape)
         self._join_high_level()
         copy_parameters(self.high_policy.actor, self._acting_high_actor)
         return result

@@ -130,7 +130,7 @@ class Windows(GoalState):
     behaviour_log_probs: np.ndarray
 
     @classmethod
-    def empty(cls, n: int, goal_dim: int, obs_dim: int = 0, c: int = 1, action_shape: tuple[int, ...] = ()) -> Windows:  # type: ignore[override]
+    def fresh(cls, n: int, goal_dim: int, obs_dim: int, c: int, action_shape: tuple[int, ...]) -> Windows:
         """No window yet for ``n`` envs: each takes a goal at its first step."""
         return cls(
             subgoals=np.zeros((n, goal_dim), dtype=np.float32),
