@@ -47,7 +47,7 @@ from stable_baselines3 import TD3
 from stable_baselines3.common.noise import NormalActionNoise
 
 import sb3_hiro  # noqa: F401  (registers the envs)
-from sb3_hiro import HIRO, candidate_log_probs, correction_candidates, off_policy_correction, td3_learner
+from sb3_hiro import HIRO, candidate_log_probs, correction_candidates, off_policy_correction, td3_kernels
 from sb3_hiro.cli import check_env_id, check_positive
 from sb3_hiro.td3_learner import critic_weights_frozen
 
@@ -290,7 +290,7 @@ def low_update_gflops(model: HIRO, repeats: int = 200) -> tuple[float, float, fl
 def actor_step_comparison(model: HIRO, repeats: int = 5, steps: int = 100) -> dict[str, float]:
     """
     Milliseconds per low-level actor loss and backward pass: as ``td3_update`` does it for SB3's
-    default networks (by hand, ``td3_learner.actor_loss_by_hand``: the gradient goes through the
+    default networks (by hand, ``td3_kernels.actor_loss_by_hand``: the gradient goes through the
     critic to the actions only), as its autograd path does it (the critic's weights frozen, so only
     the actions' gradients go through the critic) and as SB3's TD3 does it (the critic's weight
     gradients computed too, then discarded); the best of ``repeats`` interleaved blocks of
@@ -298,7 +298,7 @@ def actor_step_comparison(model: HIRO, repeats: int = 5, steps: int = 100) -> di
     """
     policy = model.policy
     batches = [model.replay_buffer.sample(model.batch_size) for _ in range(8)]
-    networks = td3_learner.hand_written_networks(policy)
+    networks = td3_kernels.hand_written_networks(policy)
 
     def through_autograd(frozen: bool) -> Callable[[th.Tensor], None]:
         def step(obs: th.Tensor) -> None:
@@ -312,7 +312,7 @@ def actor_step_comparison(model: HIRO, repeats: int = 5, steps: int = 100) -> di
 
     modes: dict[str, Callable[[th.Tensor], Any]] = {}
     if networks is not None:
-        modes["by hand (sb3_hiro)"] = lambda obs: td3_learner.actor_loss_by_hand(policy, networks, obs)
+        modes["by hand (sb3_hiro)"] = lambda obs: td3_kernels.actor_loss_by_hand(policy, networks, obs)
     modes["critic frozen (sb3_hiro's autograd path)"] = through_autograd(frozen=True)
     modes["critic weight gradients too (SB3's TD3)"] = through_autograd(frozen=False)
     best = dict.fromkeys(modes, float("inf"))
