@@ -98,7 +98,7 @@ def tiny(command: str) -> str:
             command = command.replace(seeds.group(0), f"--seeds {seeds.group(1).split()[0]}", 1)
         command = _set(command, "--probe-trials", "1")
         command = _set(command, "--best-episodes", "1")
-    elif "benchmarks/throughput.py" in command:
+    elif "benchmarks/speed/throughput.py" in command:
         for flag, value in (
             ("--steps", "50"),
             ("--warmup", "50"),
@@ -107,13 +107,10 @@ def tiny(command: str) -> str:
             ("--windows", "100"),
         ):
             command = _set(command, flag, value)
-    elif "benchmarks/update_ways.py" in command:
-        for flag, value in (("--updates", "5"), ("--repeats", "1"), ("--warmup", "200")):
-            command = _set(command, flag, value)
-    elif "benchmarks/env_throughput.py" in command:
+    elif "benchmarks/speed/env_throughput.py" in command:
         for flag, value in (("--steps", "200"), ("--point-steps", "200"), ("--rounds", "1")):
             command = _set(command, flag, value)
-    elif "benchmarks/probe_low_level.py" in command:
+    elif "benchmarks/analysis/probe_low_level.py" in command:
         command = _set(command, "--trials", "2")
         command = _set(command, "--clone", "20", add=False)
     elif "benchmarks/peer_differences.sh" in command or "benchmarks/point_at_scale.sh" in command:
@@ -125,7 +122,7 @@ def tiny(command: str) -> str:
     elif "benchmarks/dict_envs.sh" in command:
         sizes = "SEEDS=0 STEPS=300 EVAL_FREQ=300 ANT_STEPS=300 ANT_EVAL_FREQ=300 EVAL_EPISODES=1 BEST_EPISODES=1"
         command = f"{sizes} {command}"
-    elif "benchmarks/plot_trajectories.py" in command:
+    elif "benchmarks/analysis/plot_trajectories.py" in command:
         command = _set(command, "--episodes", "1")
     return command
 
@@ -146,7 +143,7 @@ def test_tiny_shrinks_sizes_only() -> None:
         "for i in 1 2; do python -m sb3_hiro.train --algo hiro --env PointMaze-v0 -optimize --n-trials 1 -n 300 "
         f"-params {TINY_HYPERPARAMS} & done; wait"
     )
-    figure = "python benchmarks/plot_trajectories.py --model results/x/checkpoints/hiro_seed2_step650000.zip --episodes 1"
+    figure = "python benchmarks/analysis/plot_trajectories.py --model results/x/checkpoints/hiro_seed2_step650000.zip --episodes 1"
     assert tiny(figure) == figure.replace("seed2_step650000", "seed0_step300")
     setup = 'python -c "import torch" 2>/dev/null || pip install torch==2.13.0; pip install -e ".[zoo]" && '
     assert tiny(setup + train + " -n 20000") == f"{train} -n 300 -params {TINY_HYPERPARAMS}"
@@ -225,7 +222,7 @@ def test_command_groups_join_commands_through_shared_folders() -> None:
         [commands[4]],
     ]
     assert results_folders("probe --model results/x/models/m.zip --out results/x_y") == ["x", "x_y"]
-    assert results_folders("python benchmarks/update_ways.py --env AntMaze-v0") == []
+    assert results_folders("python benchmarks/speed/env_throughput.py --steps 200") == []
 
 
 def test_every_documented_command_is_in_one_group() -> None:
