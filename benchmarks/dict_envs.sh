@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # HIRO (MultiInputPolicy, the packaged hyperparams/hiro.yml entry) beside SB3's TD3 with HerReplayBuffer
 # (4 future goals) on Gymnasium-Robotics' goal-conditioned mazes, evaluated on the env's own success
-# (info["success"] at the final step). docs/RESULTS.md, "Gymnasium-Robotics mazes: HIRO and TD3+HER".
+# (info["success"] at the final step). docs/RESULTS.md, "Gymnasium-Robotics mazes".
 #   bash benchmarks/dict_envs.sh [OUT] [GROUP]
 # GROUP "point" (default): PointMaze_UMaze-v3 (sparse) and PointMaze_UMazeDense-v3, SEEDS (0 1 2), STEPS (100k);
 # GROUP "ant": AntMaze_UMaze-v5, ANT_SEEDS (0), ANT_STEPS (300k).

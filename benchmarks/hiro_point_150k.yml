@@ -1,11 +1,11 @@
 # The Point tasks' entry of sb3_hiro/hyperparams/hiro.yml before a peer HIRO's settings replaced it
-# (the packaged entry of the PointMaze experiments of docs/RESULTS.md that give no --conf-file of their
+# (the packaged entry of the PointMaze experiments of docs/results_point.md that give no --conf-file of their
 # own are this one, at their commits). Kept so that those experiments' commands, given
 # `--conf-file benchmarks/hiro_point_150k.yml`, still run what they ran, and as the base that
 # benchmarks/peer_differences.sh and benchmarks/point_at_scale.sh put the peer's settings on.
 # Format: hiro.yml's (rl-zoo3's); `python -m sb3_hiro.train -conf benchmarks/hiro_point_150k.yml` takes it too.
 
-# The point tasks, sized for a CPU (benchmarks/learning.py, docs/RESULTS.md).
+# The point tasks, sized for a CPU (benchmarks/learning.py, docs/results_point.md).
 # Point actions: speed +-1 (the release moves 0.2 * speed per step), turn +-0.25; goals: x, y +-5
 # (the point's mazes have 4 x 4 cells). A longer uniform warm-up, a 10x larger actor learning rate
 # and 30 % exploration noise let the low level learn to steer within the first 20k steps
@@ -26,9 +26,9 @@ PointMaze-v0: &point
   exploration_noise: [0.3, 0.075]     # 30 % of the action half-range, per dim
   # target_policy_noise / target_noise_clip: the release's absolute 0.2 / 0.5 (HIRO's default), 80 % of
   # the turn range; per dim [0.2, 0.05] / [0.5, 0.125] was no better on seed 0
-  # (docs/RESULTS.md, "the release's high-level actor rate, and target noise per dim")
+  # (docs/results_point.md, "What was tried on PointMaze")
   # goal_half_range: the env's +-5; at +-2 (what c = 10 steps reach) the low level leaves 0.4 of a +-2
-  # move, not 0.7, but seed 0 did not succeed (docs/RESULTS.md, "goals within reach")
+  # move, not 0.7, but seed 0 did not succeed (docs/results_point.md, "What was tried on PointMaze")
   high_exploration_noise: 1.0         # 20 % of the goal half-range
   reward_scale: 0.1
   correction: sampling

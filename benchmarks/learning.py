@@ -64,6 +64,8 @@ from typing import Any
 
 import numpy as np
 
+from sb3_hiro.evaluation import evaluate, make_env
+
 #: the variants this benchmark knows, and how each differs from the task's HIRO entry
 ALGOS: dict[str, dict[str, Any]] = {
     "hiro": {},
@@ -113,21 +115,6 @@ def hiro_hyperparams(env_id: str, conf_file: str | Path | None = None) -> dict[s
     return entry
 
 
-def make_env(env_id: str, evaluation: bool = False) -> Any:
-    """
-    The task's env: for evaluation on its evaluation target (``evaluate=True``) where it takes one; a
-    goal-conditioned Dict env (Gymnasium-Robotics) reports its ``info["success"]`` as ``is_success``.
-    """
-    import gymnasium as gym
-    from gymnasium import spaces
-
-    from sb3_hiro.defaults import accepts_evaluate
-    from sb3_hiro.dict_obs import SuccessInfo
-
-    env = gym.make(env_id, evaluate=True) if evaluation and accepts_evaluate(env_id) else gym.make(env_id)
-    return SuccessInfo(env) if isinstance(env.observation_space, spaces.Dict) else env
-
-
 def check_env_argument(
     parser: argparse.ArgumentParser, env_id: str, gym_packages: list[str], conf_file: str | None = None
 ) -> None:
@@ -152,48 +139,6 @@ def check_env_argument(
         parser.error(f"{path} must map env IDs to their settings (hiro.yml's format), got a {type(entries).__name__}")
     if env_id not in entries:
         parser.error(f"--env {env_id} has no entry in {path}; the entries: {sorted(entries)}")
-
-
-def evaluate(model: Any, env_id: str, n_episodes: int, seed: int, first_episode: int = 0) -> dict[str, float]:
-    """
-    The paper's protocol: deterministic, evaluation target, success at the final step; on a task
-    that reports no ``is_success`` (AntGather, scored by its reward: apples minus bombs), the
-    success rates are NaN and ``episode_return`` is the measure.
-
-    Also reports the any-step success (the target reached at some step of the episode, what HRAC and
-    HIGL report; laxer than the paper's) and the mean final distance to the target.
-
-    :param first_episode: index of the first episode; episode ``k`` is reset with seed
-        ``10_000 * (seed + 1) + k``, so other indices give fresh episodes
-    """
-    env = make_env(env_id, evaluation=True)
-    successes, any_successes, distances, returns = [], [], [], []
-    scored_by_success = False
-    for episode in range(first_episode, first_episode + n_episodes):
-        obs, _ = env.reset(seed=10_000 * (seed + 1) + episode)
-        state, start, done, total, reached = None, True, False, 0.0, False
-        info: dict[str, Any] = {}
-        while not done:
-            action, state = model.predict(obs, state=state, episode_start=np.array([start]), deterministic=True)
-            obs, reward, terminated, truncated, info = env.step(action)
-            total += float(reward)
-            reached = reached or bool(info.get("is_success", False))
-            start, done = False, terminated or truncated
-        scored_by_success = scored_by_success or "is_success" in info
-        successes.append(float(info.get("is_success", 0.0)))
-        any_successes.append(float(reached))
-        if "distance" not in info and isinstance(obs, dict) and "achieved_goal" in obs:  # a goal-conditioned Dict env
-            info = {**info, "distance": float(np.linalg.norm(obs["achieved_goal"] - obs["desired_goal"]))}
-        distances.append(float(info.get("distance", np.nan)))
-        returns.append(total)
-    env.close()
-    # a task without a target (AntGather) is scored by its reward alone: no success rate, not a rate of 0
-    return {
-        "success_rate": float(np.mean(successes)) if scored_by_success else float("nan"),
-        "any_step_success_rate": float(np.mean(any_successes)) if scored_by_success else float("nan"),
-        "final_distance": float(np.mean(distances)),
-        "episode_return": float(np.mean(returns)),
-    }
 
 
 def parse_overrides(pairs: list[str]) -> dict[str, Any]:

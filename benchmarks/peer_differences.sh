@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # PointMaze-v0, 150k steps, 3 seeds: the Point tasks' earlier HIRO entry (benchmarks/hiro_point_150k.yml,
 # the packaged one when these rows ran) beside the settings in which HRAC's PyTorch HIRO differs from
-# it (docs/RESULTS.md, "PointMaze: the settings of a peer HIRO, one at a time"). Two runs at a time
+# it (docs/results_point.md, "What was tried on PointMaze"). Two runs at a time
 # (one per core); the figure and summary are drawn once all have finished.
 #   bash benchmarks/peer_differences.sh [OUT] [GROUP]
 # Sizes from the environment: STEPS, SEEDS, EVAL_FREQ, EVAL_EPISODES, BEST_EPISODES, PROBE_TRIALS, PARALLEL.

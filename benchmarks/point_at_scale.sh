@@ -4,7 +4,7 @@
 # benchmarks/peer_differences.sh; the packaged Point entry since) beside flat TD3, 1M steps per seed,
 # an evaluation every 25k steps x 10 episodes. Both rows build on the Point tasks' earlier entry
 # (benchmarks/hiro_point_150k.yml), HIRO's with the peer's settings over it: the runs stay those of
-# the commands in docs/RESULTS.md whatever the packaged entry becomes. Each run keeps a
+# the commands in docs/results_point.md whatever the packaged entry becomes. Each run keeps a
 # checkpoint at every evaluation and the same command goes on from it (--checkpoint --resume), so a
 # run can span several sittings.
 #   bash benchmarks/point_at_scale.sh [ENV] [OUT]

@@ -143,7 +143,9 @@ def test_tiny_shrinks_sizes_only() -> None:
         "for i in 1 2; do python -m sb3_hiro.train --algo hiro --env PointMaze-v0 -optimize --n-trials 1 -n 300 "
         f"-params {TINY_HYPERPARAMS} & done; wait"
     )
-    figure = "python benchmarks/analysis/plot_trajectories.py --model results/x/checkpoints/hiro_seed2_step650000.zip --episodes 1"
+    figure = (
+        "python benchmarks/analysis/plot_trajectories.py --model results/x/checkpoints/hiro_seed2_step650000.zip --episodes 1"
+    )
     assert tiny(figure) == figure.replace("seed2_step650000", "seed0_step300")
     setup = 'python -c "import torch" 2>/dev/null || pip install torch==2.13.0; pip install -e ".[zoo]" && '
     assert tiny(setup + train + " -n 20000") == f"{train} -n 300 -params {TINY_HYPERPARAMS}"

@@ -74,7 +74,7 @@ def test_hyperparams_cover_every_registered_env() -> None:
             assert params["n_timesteps"] == 1e7 and params["c"] == 10 and params["learning_starts"] == 2500
             assert params["exploration_noise"] == 1.0 and params["reward_scale"] == 0.1
         else:
-            # CPU-sized (the learning benchmark's settings, docs/RESULTS.md), x, y goals
+            # CPU-sized (the learning benchmark's settings, docs/results_point.md), x, y goals
             assert params["n_timesteps"] <= 1e6 and params["goal_space"] == "xy"
 
 

@@ -42,7 +42,7 @@ AntGatherHIRO-v0: *ant
 
 # The point tasks: the settings of a peer HIRO (the PyTorch HIRO of HRAC's authors) with its [300, 300]
 # networks, which solve PointMaze-v0 on 3 of 3 seeds at 1M steps (success 0.9-1.0 at each seed's last
-# 3 evaluations; docs/RESULTS.md, "PointMaze at scale"), where the earlier entry
+# 3 evaluations; docs/results_point.md, "PointMaze-v0"), where the earlier entry
 # (benchmarks/hiro_point_150k.yml: [64, 64], the release's update schedule) ended every run at 0.0-0.1.
 # PointPush and PointFall share it; their runs at scale are in "PointPush and PointFall at scale".
 # Point actions: speed +-1 (the release moves 0.2 * speed per step), turn +-0.25; goals: x, y +-5
