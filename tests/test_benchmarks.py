@@ -563,7 +563,7 @@ def test_cli_checks_stop_with_a_usage_error_naming_the_flag(tmp_path, capsys):
         ("analysis/swap_levels.py", ["--found", "a.zip", "--lost", "b.zip"], "--found a.zip: no such model file"),
         ("speed/throughput.py", ["--steps", "0"], "--steps must be a positive number, got 0"),
         ("speed/throughput.py", ["--micro-repeats", "0"], "--micro-repeats must be a positive number, got 0"),
-        ("speed/throughput.py", ["--windows", "-5"], "--windows must be a positive number, got -5"),
+        ("speed/throughput.py", ["--micro-repeats", "-5"], "--micro-repeats must be a positive number, got -5"),
         ("speed/env_throughput.py", ["--rounds", "0"], "--rounds must be a positive number, got 0"),
     ],
 )

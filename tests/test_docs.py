@@ -104,7 +104,6 @@ def tiny(command: str) -> str:
             ("--warmup", "50"),
             ("--repeats", "1"),
             ("--micro-repeats", "1"),
-            ("--windows", "100"),
         ):
             command = _set(command, flag, value)
     elif "benchmarks/speed/env_throughput.py" in command:

@@ -21,8 +21,9 @@ the process to one core with one torch thread (several seeds sharing a machine):
 ``--sequential-too`` also times HIRO on the release's sequential schedule (``overlap_high_level=False``) in
 each repeat: on one core the background thread has no core of its own. Each HIRO timing also gives
 the mean time of a low-level update on the main thread (``hiro_low_update_ms``), which the
-background high-level job slows where it runs beside it. ``--micro-repeats`` and ``--windows`` size the
-micro-benchmarks after the runs (their defaults, 5 and 2000, gave the documented numbers).
+background high-level job slows where it runs beside it. ``--micro-repeats`` sizes the
+micro-benchmarks after the runs (its default, 5, gave the documented numbers). The bfloat16
+correction against the float32 one: ``benchmarks/speed/correction_dtype.py``.
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ from stable_baselines3 import TD3
 from stable_baselines3.common.noise import NormalActionNoise
 
 import sb3_hiro  # noqa: F401  (registers the envs)
-from sb3_hiro import HIRO, candidate_log_probs, correction_candidates, off_policy_correction, td3_kernels
+from sb3_hiro import HIRO, candidate_log_probs, correction_candidates, td3_kernels
 from sb3_hiro.cli import check_env_id, check_positive
 from sb3_hiro.td3_learner import critic_weights_frozen
 
@@ -191,40 +192,6 @@ def correction_loop_ratio(model: HIRO, batch_size: int = 100, repeats: int = 5) 
     return results[0], results[1]
 
 
-def correction_dtype_comparison(model: HIRO, batch_size: int = 100, windows: int = 2000, repeats: int = 5) -> dict[str, float]:
-    """
-    The bfloat16 correction beside the float32 one on ``model``'s windows: the share of ``windows`` sampled
-    windows where both pick the same candidate, and the milliseconds per correction of a ``batch_size`` batch.
-    """
-    buffer = model.high_replay_buffer
-    half = buffer.to_torch(buffer.goal_spec.half_range)
-
-    def correct(samples: Any, dtype: str) -> th.Tensor:
-        return off_policy_correction(
-            model.policy.actor,
-            samples.low_states,
-            samples.state_goal_dims,
-            samples.window_actions,
-            samples.window_lengths,
-            samples.goals,
-            samples.final_goal_dims,
-            half,
-            generator=th.Generator().manual_seed(0),
-            dtype=dtype,
-        )[1]
-
-    many = buffer.sample_windows(windows)
-    result = {"agreement": float((correct(many, "float32") == correct(many, "bfloat16")).float().mean())}
-    batch = buffer.sample_windows(batch_size)
-    for dtype in ("float32", "bfloat16"):
-        correct(batch, dtype)
-        start = time.perf_counter()
-        for _ in range(repeats):
-            correct(batch, dtype)
-        result[f"{dtype}_ms"] = 1000 * (time.perf_counter() - start) / repeats
-    return result
-
-
 def _full_buffers_rss(env_id: str, warmup: int, queue: Any) -> None:
     """Child process: HIRO with the default buffers, ``warmup`` steps then as many trained, then every buffer page written."""
     model = make_hiro(env_id, warmup, 0)
@@ -363,11 +330,8 @@ def main() -> None:
         "--micro-repeats",
         type=int,
         default=5,
-        help="repeats of each micro-benchmark after the runs (the correction batched and looped, in both dtypes; "
+        help="repeats of each micro-benchmark after the runs (the correction batched and looped; "
         "the actor step's blocks); the low-level update alone is timed over 40 times as many updates",
-    )
-    parser.add_argument(
-        "--windows", type=int, default=2000, help="sampled windows on which the bfloat16 and float32 corrections are compared"
     )
     args = parser.parse_args()
     check_env_id(parser, "--env", args.env)
@@ -377,7 +341,6 @@ def main() -> None:
         repeats=args.repeats,
         threads=args.threads,
         micro_repeats=args.micro_repeats,
-        windows=args.windows,
     )
     if args.warmup < 0:
         parser.error(f"--warmup must be 0 or a positive number of steps, got {args.warmup}")
@@ -460,12 +423,6 @@ def main() -> None:
     print(
         f"correction of a batch of 100 windows: batched {1000 * batched:.1f} ms, loop over candidates "
         f"{1000 * looped:.1f} ms (batched is {looped / batched:.1f}x faster)"
-    )
-    dtypes = correction_dtype_comparison(model, windows=args.windows, repeats=args.micro_repeats)
-    print(
-        f"correction_dtype='bfloat16': same candidate as float32 on {100 * dtypes['agreement']:.1f}% of {args.windows} "
-        f"windows; "
-        f"a batch of 100 in {dtypes['bfloat16_ms']:.1f} ms (float32 {dtypes['float32_ms']:.1f} ms)"
     )
     rss = full_buffers_peak_rss(args.env, warmup=min(500, max(args.warmup, 1)))
     print(f"peak RSS of a HIRO process with full default buffers (200k transitions, 200k windows): {rss:.0f} MB")
