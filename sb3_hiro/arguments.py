@@ -21,7 +21,7 @@ from gymnasium import spaces
 from stable_baselines3.td3.policies import TD3Policy
 
 from sb3_hiro.correction import CORRECTION_DTYPES, CORRECTIONS
-from sb3_hiro.dict_obs import DictLayout, check_goal_keys, dict_goal_spec, env_dict_goal_spec
+from sb3_hiro.dict_obs import DictLayout, check_goal_keys, dict_goal_spec, env_dict_goal_spec, goal_keys_text
 from sb3_hiro.goals import INTRINSIC_REWARDS, GoalSpec
 from sb3_hiro.observations import flat_space
 from sb3_hiro.policies import MultiInputPolicy
@@ -186,6 +186,7 @@ def check_numbers(model: Any) -> None:
         raise ValueError(f"`critic_weight_decay` must be a float >= 0, got {decay!r}")
     check_integer_at_least("n_correction_samples", model.n_correction_samples, 0)
     check_positive("sparse_reward_radius", model.sparse_reward_radius)
+    check_positive("intrinsic_reward_scale", model.intrinsic_reward_scale)
     check_positive("pretrain_goal_std_scale", model.pretrain_goal_std_scale)
     check_in_range("low_relabel_fraction", model.low_relabel_fraction, 0.0, 1.0)
     if not isinstance(model.low_pretrain_steps, (int, np.integer)) or model.low_pretrain_steps < 0:
@@ -252,7 +253,7 @@ def _dict_goal_spec(layout: DictLayout, goal_spec: Any, goal_space: str | None, 
     flat = dict_goal_spec(layout, spec)
     if not flat.goal_half_range and goal_half_range is None:
         raise ValueError(
-            f"the goals live in {spec.get('goal_key', 'achieved_goal')!r}, which is unbounded, and no range is given: "
+            f"the goals live in {goal_keys_text(spec)}, which is unbounded, and no range is given: "
             "pass goal_half_range=... (one value, or one per goal dim), or goal_spec={'goal_half_range': ...}"
         )
     if not flat.goal_half_range:

@@ -90,7 +90,10 @@ def dict_goal_spec(layout: DictLayout, spec: Mapping[str, Any]) -> GoalSpec:
 
     :param layout: the Dict observation's layout
     :param spec: ``goal_key`` (default ``"achieved_goal"``), ``goal_dims`` (dims of that entry; default
-        all), ``goal_half_range`` (one value per goal dim, or one for all), ``low_level_keys`` (the
+        all; or ``{key: dims}``, dims of several entries in that order, ``None`` for all of one, e.g.
+        ``{"achieved_goal": None, "observation": (0, 1, 2, 3, 4)}``: x, y and then the torso's height and
+        orientation of Gymnasium-Robotics' ant, without ``goal_key``), ``goal_half_range`` (one value per
+        goal dim, or one for all), ``low_level_keys`` (the
         entries the low level reads besides the goal; default ``("observation",)``: every other
         entry, ``desired_goal`` first, is hidden from it) and ``zeroed`` (``{key: dims}`` set to 0 in
         the low level's input, e.g. the position in ``observation``)
@@ -101,8 +104,7 @@ def dict_goal_spec(layout: DictLayout, spec: Mapping[str, Any]) -> GoalSpec:
         raise ValueError(
             f"Unknown key(s) {sorted(unknown)} in the goal_spec of a Dict observation; allowed keys are {list(DICT_SPEC_KEYS)}"
         )
-    goal_key = spec.get("goal_key", "achieved_goal")
-    goal_indices = layout.indices(goal_key, spec.get("goal_dims"))
+    goal_indices = _goal_indices(layout, spec)
     low_keys = tuple(spec.get("low_level_keys", ("observation",)))
     for key in low_keys:
         layout.indices(key)  # names a key that exists
@@ -119,6 +121,32 @@ def dict_goal_spec(layout: DictLayout, spec: Mapping[str, Any]) -> GoalSpec:
         values = np.broadcast_to(np.asarray(half_range, dtype=np.float64), (len(goal_indices),))
         half_range_tuple = tuple(float(v) for v in values)
     return GoalSpec(goal_indices, half_range_tuple, hidden, tuple(zeroed))
+
+
+def _goal_indices(layout: DictLayout, spec: Mapping[str, Any]) -> tuple[int, ...]:
+    """The flat indices of a Dict goal spec's goal dims: ``goal_dims`` of ``goal_key``, or ``goal_dims`` by key."""
+    goal_dims = spec.get("goal_dims")
+    if not isinstance(goal_dims, Mapping):
+        return layout.indices(spec.get("goal_key", "achieved_goal"), goal_dims)
+    if "goal_key" in spec:
+        raise ValueError(
+            f"goal_spec goal_dims={dict(goal_dims)!r} names the goal's keys itself; leave out goal_key "
+            f"(got goal_key={spec['goal_key']!r})"
+        )
+    if not goal_dims:
+        raise ValueError("goal_spec goal_dims={} names no key: give {key: dims}, e.g. {'achieved_goal': None}")
+    indices = tuple(i for key, dims in goal_dims.items() for i in layout.indices(key, dims))
+    if len(set(indices)) != len(indices):
+        raise ValueError(f"goal_spec goal_dims={dict(goal_dims)!r} names a dim twice")
+    return indices
+
+
+def goal_keys_text(spec: Mapping[str, Any]) -> str:
+    """Where a Dict goal spec's goals live, for messages: ``'achieved_goal'``, or the keys of ``goal_dims``."""
+    goal_dims = spec.get("goal_dims")
+    if isinstance(goal_dims, Mapping):
+        return " and ".join(repr(key) for key in goal_dims)
+    return repr(spec.get("goal_key", "achieved_goal"))
 
 
 def check_goal_keys(space: spaces.Dict, spec: Mapping[str, Any] | None) -> None:

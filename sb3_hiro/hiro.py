@@ -140,6 +140,8 @@ class HIRO(OffPolicyAlgorithm):
         ``"cosine"`` (FuN's ``cos(s' - s, g)``) or ``"sparse"`` (0 within ``sparse_reward_radius`` of
         the subgoal ``s + g``, else -1)
     :param sparse_reward_radius: the radius of the ``"sparse"`` reward (goal units)
+    :param intrinsic_reward_scale: the factor of the low level's reward (1: the paper's reward as it
+        is); its critic's targets scale with it
     :param low_relabel_fraction: the HER-style ablation: the fraction of sampled low-level
         transitions relabelled with a goal drawn uniformly from the goal range, their next goal and
         reward recomputed (:class:`sb3_hiro.variants.GoalRelabelReplayBuffer`); 0: no relabelling
@@ -237,6 +239,7 @@ class HIRO(OffPolicyAlgorithm):
         correction_dtype: str = "float32",
         intrinsic_reward: str = "l2",
         sparse_reward_radius: float = 1.0,
+        intrinsic_reward_scale: float = 1.0,
         low_relabel_fraction: float = 0.0,
         low_pretrain_steps: int = 0,
         pretrain_goal_std_scale: float = variants.PRETRAIN_GOAL_STD_SCALE,
@@ -296,6 +299,7 @@ class HIRO(OffPolicyAlgorithm):
         self.reward_scale, self.correction, self.n_correction_samples = reward_scale, correction, n_correction_samples
         self.correction_std_scale, self.correction_dtype = correction_std_scale, correction_dtype
         self.intrinsic_reward, self.sparse_reward_radius = intrinsic_reward, sparse_reward_radius
+        self.intrinsic_reward_scale = intrinsic_reward_scale
         self.low_relabel_fraction, self.low_pretrain_steps = low_relabel_fraction, low_pretrain_steps
         self.pretrain_goal_std_scale, self.freeze_low_level = pretrain_goal_std_scale, freeze_low_level
         self.goal_representation, self.representation_dim = goal_representation, representation_dim
@@ -378,6 +382,7 @@ class HIRO(OffPolicyAlgorithm):
                 "relabel_fraction": self.low_relabel_fraction,
                 "intrinsic_reward": self.intrinsic_reward,
                 "sparse_reward_radius": self.sparse_reward_radius,
+                "intrinsic_reward_scale": self.intrinsic_reward_scale,
             }
             low_kwargs = {**relabelling, **self._goals.buffer_kwargs(), **low_kwargs}
         if self.replay_buffer is None:
@@ -389,7 +394,9 @@ class HIRO(OffPolicyAlgorithm):
                 n_envs=self.n_envs,
                 **low_kwargs,
             )
-        self._intrinsic_reward = variants.make_intrinsic_reward(self.intrinsic_reward, self.sparse_reward_radius)
+        self._intrinsic_reward = variants.make_intrinsic_reward(
+            self.intrinsic_reward, self.sparse_reward_radius, self.intrinsic_reward_scale
+        )
         self._store_goal_dims = isinstance(self.replay_buffer, variants.GoalRelabelReplayBuffer)
         if getattr(self, "high_replay_buffer", None) is None:
             self.high_replay_buffer = HierarchicalReplayBuffer(

@@ -36,19 +36,26 @@ from sb3_hiro.goals import INTRINSIC_REWARDS, goal_transition
 PRETRAIN_GOAL_STD_SCALE = 0.5
 
 
-def make_intrinsic_reward(name: str, sparse_reward_radius: float = 1.0) -> Callable[..., Any]:
+def _scaled_reward(reward_fn: Callable[..., Any], scale: float, *args: Any) -> Any:
+    """``scale * reward_fn(*args)``."""
+    return scale * reward_fn(*args)
+
+
+def make_intrinsic_reward(name: str, sparse_reward_radius: float = 1.0, scale: float = 1.0) -> Callable[..., Any]:
     """
     The low level's reward function ``r(s, g, s')`` named ``name`` (see ``sb3_hiro.goals.INTRINSIC_REWARDS``).
 
     :param name: ``"l2"`` (the paper's eq. (3)), ``"cosine"`` (FuN) or ``"sparse"``
     :param sparse_reward_radius: the radius of ``"sparse"`` (goal units)
+    :param scale: the reward's factor (1: the paper's reward as it is)
     :return: a function of (goal dims of s, goal, goal dims of s'), on numpy arrays or tensors
     """
     if name not in INTRINSIC_REWARDS:
         raise ValueError(f"Unknown intrinsic_reward={name!r}; allowed values are {list(INTRINSIC_REWARDS)}")
+    reward_fn = INTRINSIC_REWARDS[name]
     if name == "sparse":
-        return functools.partial(INTRINSIC_REWARDS["sparse"], radius=sparse_reward_radius)
-    return INTRINSIC_REWARDS[name]
+        reward_fn = functools.partial(reward_fn, radius=sparse_reward_radius)
+    return reward_fn if scale == 1.0 else functools.partial(_scaled_reward, reward_fn, float(scale))
 
 
 def uniform_goals(n: int, half_range: np.ndarray) -> np.ndarray:
@@ -105,6 +112,7 @@ class GoalRelabelReplayBuffer(HIROReplayBuffer):
     :param relabel_fraction: probability that a sampled transition is relabelled, in [0, 1]
     :param intrinsic_reward: the reward to recompute (``"l2"``, ``"cosine"`` or ``"sparse"``)
     :param sparse_reward_radius: the radius of the ``"sparse"`` reward
+    :param intrinsic_reward_scale: the reward's factor
     :param stored_dims: the width of what is stored of s and s' beside the transition (``None``: the goal dim)
     :param kwargs: :class:`sb3_hiro.buffers.HIROReplayBuffer`'s keyword arguments
     """
@@ -119,6 +127,7 @@ class GoalRelabelReplayBuffer(HIROReplayBuffer):
         relabel_fraction: float = 0.0,
         intrinsic_reward: str = "l2",
         sparse_reward_radius: float = 1.0,
+        intrinsic_reward_scale: float = 1.0,
         stored_dims: int | None = None,
         **kwargs: Any,
     ):
@@ -131,6 +140,7 @@ class GoalRelabelReplayBuffer(HIROReplayBuffer):
         self.relabel_fraction = float(relabel_fraction)
         self.intrinsic_reward = intrinsic_reward
         self.sparse_reward_radius = sparse_reward_radius
+        self.intrinsic_reward_scale = float(intrinsic_reward_scale)
         width = self.goal_dim if stored_dims is None else stored_dims
         self.state_goal_dims = np.zeros((self.buffer_size, self.n_envs, width), dtype=np.float32)
         self.next_state_goal_dims = np.zeros_like(self.state_goal_dims)
@@ -166,7 +176,8 @@ class GoalRelabelReplayBuffer(HIROReplayBuffer):
             rows, envs = rows[relabel], envs[relabel]
             state, next_state = self.state_goal_dims[rows, envs], self.next_state_goal_dims[rows, envs]
             goals = uniform_goals(int(relabel.sum()), self.goal_half_range)
-            reward_fn = make_intrinsic_reward(self.intrinsic_reward, self.sparse_reward_radius)
+            scale = getattr(self, "intrinsic_reward_scale", 1.0)  # a buffer saved before the scale existed: 1
+            reward_fn = make_intrinsic_reward(self.intrinsic_reward, self.sparse_reward_radius, scale)
             obs[relabel, -self.goal_dim :] = goals
             next_obs[relabel, -self.goal_dim :] = goal_transition(state, goals, next_state)
             rewards[relabel, 0] = reward_fn(state, goals, next_state)

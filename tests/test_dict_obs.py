@@ -42,6 +42,27 @@ def test_goal_spec_by_key_addresses_achieved_goal_and_hides_desired_goal() -> No
     assert spec.zeroed_indices == (4, 5)
 
 
+def test_goal_dims_by_key_join_entries_in_the_given_order() -> None:
+    layout = DictLayout(TinyGoalEnv().observation_space)  # achieved_goal 0-1, desired_goal 2-3, observation 4-7
+    spec = dict_goal_spec(
+        layout, {"goal_dims": {"achieved_goal": None, "observation": (3, 2)}, "goal_half_range": (3, 3, 1, 1)}
+    )
+    assert spec.goal_indices == (0, 1, 7, 6) and spec.goal_half_range == (3.0, 3.0, 1.0, 1.0)
+    assert spec.hidden_indices == (0, 1, 2, 3)
+
+
+def test_goals_over_two_entries_learn_with_h_on_every_goal_dim() -> None:
+    spec = {"goal_dims": {"achieved_goal": None, "observation": (2, 3)}, "goal_half_range": (3.0, 3.0, 1.0, 1.0)}
+    model = make(goal_spec=spec)
+    model.learn(200)
+    assert model.resolved_goal_half_range.tolist() == [3.0, 3.0, 1.0, 1.0] and model.low_input.dim == 4 + 4
+    buf, n = model.replay_buffer, model.replay_buffer.size()
+    obs, next_obs = buf.observations[:n, 0], buf.next_observations[:n, 0]
+    # the goal's last two dims follow the velocity (observation 2, 3) by h: g' = s + g - s'
+    not_done = ~buf.dones[:n, 0].astype(bool)
+    np.testing.assert_allclose((obs[:, 2:4] + obs[:, -2:] - next_obs[:, 2:4])[not_done], next_obs[not_done][:, -2:], atol=1e-5)
+
+
 @pytest.mark.parametrize("n_envs", [1, 2])
 def test_learn_save_load_predict_evaluate(n_envs: int, tmp_path) -> None:
     model = make(n_envs)
@@ -120,6 +141,11 @@ def test_a_dict_without_the_goal_keys_needs_a_goal_spec() -> None:
         ({"goal_half_range": 1.0, "low_level_keys": ("velocity",)}, "no key 'velocity'"),
         ({"goal_indices": (0, 1)}, "Unknown key"),
         ({}, "pass goal_half_range"),
+        ({"goal_key": "observation", "goal_dims": {"achieved_goal": None}}, "leave out goal_key"),
+        ({"goal_dims": {}}, "names no key"),
+        ({"goal_dims": {"achieved_goal": (0, 0)}, "goal_half_range": 1.0}, "names a dim twice"),
+        ({"goal_dims": {"achieved_goal": None, "speed": (0,)}, "goal_half_range": 1.0}, "no key 'speed'"),
+        ({"goal_dims": {"achieved_goal": None, "observation": (2,)}}, "'achieved_goal' and 'observation', which is unbounded"),
     ],
 )
 def test_bad_dict_goal_specs_are_named(spec: dict, match: str) -> None:

@@ -13,7 +13,7 @@ from sb3_hiro import HIRO, off_policy_correction
 from sb3_hiro.buffers import HierarchicalReplayBuffer
 from sb3_hiro.correction import FUN_STD_SCALE, fun_transition_goals, importance_relabelling_choice
 from sb3_hiro.goals import INTRINSIC_REWARDS, GoalSpec, cosine_intrinsic_reward, goal_transition, sparse_intrinsic_reward
-from sb3_hiro.variants import GoalRelabelReplayBuffer, behaviour_log_probs, pretraining_goals
+from sb3_hiro.variants import GoalRelabelReplayBuffer, behaviour_log_probs, make_intrinsic_reward, pretraining_goals
 
 SMALL = dict(policy_kwargs=dict(net_arch=[32, 32]), learning_starts=50, buffer_size=2000, high_buffer_size=500)
 
@@ -139,12 +139,35 @@ def test_low_level_transitions_store_the_chosen_intrinsic_reward(name, reward):
     np.testing.assert_allclose(buf.rewards[:20, 0], reward(obs[:, :2], obs[:, 2:], next_obs[:, :2]), atol=1e-5)
 
 
+@pytest.mark.parametrize("name", ["l2", "sparse"])
+def test_the_intrinsic_reward_scale_multiplies_stored_and_relabelled_rewards(name):
+    model = make_model(learning_starts=1000, intrinsic_reward=name, intrinsic_reward_scale=0.1, low_relabel_fraction=1.0)
+    model.learn(20)
+    buf = model.replay_buffer
+    assert buf.intrinsic_reward_scale == 0.1  # its relabelling scales alike
+    obs, next_obs = buf.observations[:20, 0], buf.next_observations[:20, 0]  # [x, y, gx, gy]
+    reward = make_intrinsic_reward(name)
+    np.testing.assert_allclose(buf.rewards[:20, 0], 0.1 * reward(obs[:, :2], obs[:, 2:], next_obs[:, :2]), atol=1e-6)
+    # relabelled at sample time: the new goal's reward, scaled alike
+    relabelling = filled_relabel_buffer(1.0, intrinsic_reward_name=name, scale=0.1)
+    inds = np.random.default_rng(0).integers(0, 400, size=500)
+    sample = relabelling._get_samples(inds)
+    s, s_next = relabelling.state_goal_dims[inds, 0], relabelling.next_state_goal_dims[inds, 0]
+    goals = sample.observations[:, 2:].numpy()
+    assert relabelling.last_relabelled.all()
+    np.testing.assert_allclose(sample.rewards[:, 0].numpy(), 0.1 * reward(s, goals, s_next), atol=1e-6)
+    assert make_intrinsic_reward("l2", scale=1.0) is INTRINSIC_REWARDS["l2"]  # the default path is the paper's function
+
+
 # ------------------------------------------------------------------ 2. lower-level relabelling
-def filled_relabel_buffer(fraction: float, n: int = 400, intrinsic_reward_name: str = "l2") -> GoalRelabelReplayBuffer:
-    reward = INTRINSIC_REWARDS[intrinsic_reward_name]
+def filled_relabel_buffer(
+    fraction: float, n: int = 400, intrinsic_reward_name: str = "l2", scale: float = 1.0
+) -> GoalRelabelReplayBuffer:
+    reward = make_intrinsic_reward(intrinsic_reward_name, scale=scale)
     obs_space = spaces.Box(-np.inf, np.inf, (4,), dtype=np.float32)  # [state (2, x zeroed), goal (2)]
     buf = GoalRelabelReplayBuffer(n, obs_space, spaces.Box(-1, 1, (1,)), device="cpu", goal_half_range=(3.0, 3.0),
-                                  relabel_fraction=fraction, intrinsic_reward=intrinsic_reward_name)  # fmt: skip
+                                  relabel_fraction=fraction, intrinsic_reward=intrinsic_reward_name,
+                                  intrinsic_reward_scale=scale)  # fmt: skip
     rng = np.random.default_rng(0)
     for _ in range(n):
         s, s_next, g = rng.normal(size=(1, 2)), rng.normal(size=(1, 2)), rng.uniform(-3, 3, (1, 2))
@@ -259,6 +282,8 @@ def test_save_load_with_variants(tmp_path):
         ({"low_relabel_fraction": 0.5, "replay_buffer_class": ReplayBuffer}, "needs replay_buffer_class=None or a"),
         ({"low_pretrain_steps": -1}, "`low_pretrain_steps` must be an integer >= 0, got -1"),
         ({"sparse_reward_radius": 0.0}, "`sparse_reward_radius` must be positive"),
+        ({"intrinsic_reward_scale": 0.0}, "`intrinsic_reward_scale` must be positive, got 0.0"),
+        ({"intrinsic_reward_scale": float("inf")}, "`intrinsic_reward_scale` must be positive, got inf"),
         ({"pretrain_goal_std_scale": -1.0}, "`pretrain_goal_std_scale` must be positive"),
     ],
 )
