@@ -6,7 +6,9 @@ actions, the task's evaluation target (``evaluate=True``), success = ``is_succes
 step of the episode, averaged over ``--eval-episodes`` episodes (the paper: 50). Runs go in
 parallel processes (``--workers``, one per core by default). HIRO's settings are the task's entry
 of the packaged ``hyperparams/hiro.yml``; flat TD3 uses the same networks, batch size, critic
-learning rate, warm-up and low-level exploration noise.
+learning rate, warm-up and low-level exploration noise. On goal-conditioned Dict envs
+(Gymnasium-Robotics'), ``td3_her`` and ``sac_her`` are SB3's TD3 and SAC with ``HerReplayBuffer``
+(4 future goals) and the same settings (SAC explores by its own entropy-tuned policy).
 
 Usage::
 
@@ -83,13 +85,23 @@ ALGOS: dict[str, dict[str, Any]] = {
     "hiro_full": {"goal_space": "full"},
     "hiro_mse": {"critic_loss": "mse"},
     "td3": {},
-    # SB3's TD3 with HerReplayBuffer (4 future goals), for goal-conditioned Dict envs (Gymnasium-Robotics)
+    # SB3's TD3 and SAC with HerReplayBuffer (4 future goals), for goal-conditioned Dict envs (Gymnasium-Robotics)
     "td3_her": {},
+    "sac_her": {},
 }
 #: SB3's usual HER settings
 HER_KWARGS = {"n_sampled_goal": 4, "goal_selection_strategy": "future"}
-#: the rows that are SB3's TD3, not HIRO
-FLAT = ("td3", "td3_her")
+#: the rows that are SB3's flat agents (TD3, SAC), not HIRO
+FLAT = ("td3", "td3_her", "sac_her")
+#: the flat rows that relabel with HER, on goal-conditioned Dict envs only
+HER_ROWS = ("td3_her", "sac_her")
+
+
+def flat_class(algo: str) -> type:
+    """SB3's class of a flat row: SAC for ``sac_her``, TD3 for the others."""
+    from stable_baselines3 import SAC, TD3
+
+    return SAC if algo == "sac_her" else TD3
 
 
 def hiro_hyperparams(env_id: str, conf_file: str | Path | None = None) -> dict[str, Any]:
@@ -160,30 +172,32 @@ def parse_overrides(pairs: list[str]) -> dict[str, Any]:
 def make_model(algo: str, env: Any, params: dict[str, Any], overrides: dict[str, Any] | None, seed: int) -> tuple[Any, tuple]:
     """The row's model on ``env`` and the names of the settings a resume must match."""
     import gymnasium as gym
-    from stable_baselines3 import TD3, HerReplayBuffer
+    from stable_baselines3 import HerReplayBuffer
     from stable_baselines3.common.noise import NormalActionNoise
 
     from sb3_hiro import HIRO
 
     goal_conditioned = isinstance(env.observation_space, gym.spaces.Dict)
     policy = "MultiInputPolicy" if goal_conditioned else "MlpPolicy"
-    if algo == "td3_her" and not goal_conditioned:
-        raise ValueError(f"td3_her needs a goal-conditioned Dict env (Gymnasium-Robotics'), {env.spec.id} is not one")
+    if algo in HER_ROWS and not goal_conditioned:
+        raise ValueError(f"{algo} needs a goal-conditioned Dict env (Gymnasium-Robotics'), {env.spec.id} is not one")
     if algo in FLAT:
         noise = np.broadcast_to(np.asarray(params.get("exploration_noise", 1.0), dtype=np.float64), env.action_space.shape)
         half = (env.action_space.high - env.action_space.low) / 2
-        her = {"replay_buffer_class": HerReplayBuffer, "replay_buffer_kwargs": HER_KWARGS} if algo == "td3_her" else {}
-        model: Any = TD3(
+        her = {"replay_buffer_class": HerReplayBuffer, "replay_buffer_kwargs": HER_KWARGS} if algo in HER_ROWS else {}
+        # TD3 explores with Gaussian action noise (SB3 adds it in [-1, 1] units); SAC by its entropy-tuned policy
+        exploration = {} if algo == "sac_her" else {"action_noise": NormalActionNoise(np.zeros_like(noise), noise / half)}
+        model: Any = flat_class(algo)(
             policy,
             env,
             **her,
+            **exploration,
             learning_rate=params.get("learning_rate", 1e-3),
             buffer_size=params.get("buffer_size", 200_000),
             learning_starts=params.get("learning_starts", 2500),
             batch_size=params.get("batch_size", 100),
             tau=params.get("tau", 0.005),
             gamma=params.get("gamma", 0.99),
-            action_noise=NormalActionNoise(np.zeros_like(noise), noise / half),  # SB3 adds it in [-1, 1] units
             policy_kwargs=params.get("policy_kwargs"),
             seed=seed,
         )
@@ -327,7 +341,7 @@ def run(
                 self.logger.name_to_count.pop(key, None)
             # the low level alone, on fixed x, y subgoals (its own subgoals above move with the high level)
             row["low_level_probe"] = float("nan")
-            if algo not in FLAT and probe_trials > 0 and model.representation is None and not goal_conditioned:
+            if algo not in FLAT and probe_trials > 0 and model.representation is None:
                 row["low_level_probe"] = float(np.mean(low_level_probe(model, env_id, probe_trials, probe_fraction, seed)))
             row["wall_s"] = round(time.time() - start, 1)
             score = _score(row)
@@ -391,7 +405,6 @@ def reevaluate_best(
 
     import_gym_packages(gym_packages)
     import torch as th
-    from stable_baselines3 import TD3
 
     from sb3_hiro import HIRO
 
@@ -407,7 +420,7 @@ def reevaluate_best(
         print(f"{name} seed {seed}: no {'best model' if rows else 'evaluations'} in {out}; nothing to re-evaluate", flush=True)
         return None
     best_row = max(rows, key=_score)  # the first of equals: the earliest, as run() keeps it
-    model = (TD3 if algo in FLAT else HIRO).load(best_model, env=make_env(env_id))
+    model = (flat_class(algo) if algo in FLAT else HIRO).load(best_model, env=make_env(env_id))
     if model.num_timesteps != int(best_row["step"]):
         raise ValueError(
             f"--best-so-far: {best_model} was saved at step {model.num_timesteps}, but the best evaluation of {path} "

@@ -55,7 +55,7 @@ def low_level_probe(
     training state (buffers, random generators, schedules) alone.
 
     :param model: a HIRO model with raw goals (``goal_representation="raw"``) whose first two goal
-        dims are x, y
+        dims are x, y (a Box or a goal-conditioned Dict observation, e.g. ``achieved_goal`` first)
     :param env_id: the Gymnasium ID of its task
     :param trials: number of subgoals asked for
     :param fraction: the subgoals' x, y offsets are uniform in ``±fraction`` of the goal half-range
@@ -84,15 +84,15 @@ def low_level_probe(
             obs, *_ = env.step(env.action_space.sample())
         offset = np.zeros_like(half_range)
         offset[:2] = rng.uniform(-fraction, fraction, 2) * half_range[:2]
-        subgoal = model.low_input.goal_dims(obs.astype(np.float32)) + offset  # absolute goal: s_t + g_t
+        subgoal = model.low_input.goal_dims(model.flat_observations(obs))[0] + offset  # absolute goal: s_t + g_t
         for _ in range(model.c):
-            obs32 = obs.astype(np.float32)[None]
-            goal = (subgoal - model.low_input.goal_dims(obs32)[0])[None]  # h: g_{t+1} = s_t + g_t - s_{t+1}
-            scaled = act(model.low_input(obs32, goal.astype(np.float32)), True)
+            flat = model.flat_observations(obs)
+            goal = (subgoal - model.low_input.goal_dims(flat)[0])[None]  # h: g_{t+1} = s_t + g_t - s_{t+1}
+            scaled = act(model.low_input(flat, goal.astype(np.float32)), True)
             obs, _, terminated, truncated, _ = env.step(model.policy.unscale_action(scaled)[0])
             if terminated or truncated:
                 break
-        left = subgoal[:2] - model.low_input.goal_dims(obs.astype(np.float32))[:2]
+        left = subgoal[:2] - model.low_input.goal_dims(model.flat_observations(obs))[0, :2]
         ratios[trial] = np.linalg.norm(left) / max(float(np.linalg.norm(offset[:2])), 1e-8)
     env.close()
     return ratios

@@ -467,6 +467,16 @@ class HIRO(OffPolicyAlgorithm):
         """The half-range of each goal dim (goal units): the high level proposes goals in ``[-it, it]``."""
         return self._goals.half_range
 
+    def flat_observations(self, obs: Any) -> np.ndarray:
+        """
+        Env observations as the flat float32 rows HIRO's goals, ``low_input`` and accessors read (a Dict
+        observation's entries laid out in a row, in the space's order).
+
+        :param obs: an observation or a batch, in the env's form
+        :return: shape (n, obs_dim)
+        """
+        return self._forms.flat(obs)
+
     def high_level_input(self, obs: np.ndarray) -> th.Tensor | dict[str, th.Tensor]:
         """
         The high level's network input for raw flat observations (normalised under VecNormalize; a dict of

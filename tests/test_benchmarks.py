@@ -336,16 +336,33 @@ def test_gymnasium_robotics_rows_hiro_and_td3_her(learning: ModuleType, tmp_path
     import csv
 
     pytest.importorskip("gymnasium_robotics")
-    for algo in ("hiro", "td3_her"):
+    for algo in ("hiro", "td3_her", "sac_her"):
         path = learning.run(
-            algo, "PointMaze_UMaze-v3", 0, 200, 100, 1, str(tmp_path), best_episodes=1, gym_packages=("gymnasium_robotics",)
+            algo,
+            "PointMaze_UMaze-v3",
+            0,
+            200,
+            100,
+            1,
+            str(tmp_path),
+            best_episodes=1,
+            probe_trials=3,
+            gym_packages=("gymnasium_robotics",),
         )
         with open(path) as f:
             rows = list(csv.DictReader(f))
         assert [int(row["step"]) for row in rows] == [100, 200]
         assert all(np.isfinite(float(row["final_distance"])) for row in rows)  # |achieved_goal - desired_goal|
-    with pytest.raises(ValueError, match="td3_her needs a goal-conditioned Dict env"):
-        learning.run("td3_her", "PointMaze-v0", 0, 100, 100, 1, str(tmp_path))
+        probes = [float(row["low_level_probe"]) for row in rows]  # HIRO's low level probed on the Dict env too
+        assert all(np.isfinite(probes)) if algo == "hiro" else all(np.isnan(probes))
+    for algo in ("td3_her", "sac_her"):
+        with pytest.raises(ValueError, match=f"{algo} needs a goal-conditioned Dict env"):
+            learning.run(algo, "PointMaze-v0", 0, 100, 100, 1, str(tmp_path))
+    # --best-so-far loads a SAC row's best model as SAC
+    row = learning.reevaluate_best(
+        "sac_her", "PointMaze_UMaze-v3", 0, str(tmp_path), best_episodes=1, gym_packages=("gymnasium_robotics",)
+    )
+    assert row is not None and row["algo"] == "sac_her"
 
 
 def test_lost_solutions_pairs_a_success_with_the_failure_after_it(tmp_path: Path) -> None:
@@ -573,3 +590,27 @@ def test_benchmark_scripts_stop_on_bad_arguments(script, args, message, tmp_path
     )
     assert result.returncode == 2, result.stderr[-2000:]
     assert message in result.stderr
+
+
+def test_the_robotics_ant_settings_script_runs_each_setting_as_named(tmp_path: Path) -> None:
+    """``benchmarks/robotics_ant_defaults.sh``: one row per setting, each model built with its setting."""
+    import csv
+
+    pytest.importorskip("gymnasium_robotics")
+    sizes = {"STEPS": "300", "EVAL_FREQ": "300", "EVAL_EPISODES": "1", "PROBE_TRIALS": "2"}
+    script = ROOT / "benchmarks" / "robotics_ant_defaults.sh"
+    settings = ["default", "range2", "c20", "torso", "reward0.1"]
+    subprocess.run(["bash", str(script), str(tmp_path), *settings], env={**os.environ, **sizes}, check=True)
+    names = ["hiro", "hiro_range2", "hiro_c20", "hiro_torso", "hiro_reward0.1"]
+    for name in names:
+        with open(tmp_path / "runs" / f"{name}_seed0.csv") as f:
+            (row,) = list(csv.DictReader(f))
+        assert int(row["step"]) == 300 and np.isfinite(float(row["low_level_probe"]))
+    models = {name: HIRO.load(tmp_path / "models" / f"{name}_seed0.zip") for name in names}
+    assert models["hiro"].resolved_goal_half_range.tolist() == [10.0, 10.0] and models["hiro"].c == 10
+    assert models["hiro_range2"].resolved_goal_half_range.tolist() == [2.5, 2.5]
+    assert models["hiro_c20"].c == 20
+    assert models["hiro_torso"].resolved_goal_half_range.tolist() == [10, 10, 0.5, 1, 1, 1, 1]
+    assert models["hiro_reward0.1"].intrinsic_reward_scale == 0.1
+    bad = subprocess.run(["bash", str(script), str(tmp_path), "range7"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "unknown SETTING range7" in bad.stderr

@@ -170,3 +170,18 @@ def test_gymnasium_robotics_mazes_need_nothing_else(env_id: str, half_range: flo
     env.reset()
     _, _, _, infos = env.step(np.zeros((1, *model.action_space.shape), dtype=np.float32))
     assert "is_success" in infos[0]  # the env's info["success"], as SB3's evaluation reads it
+
+
+def test_the_low_level_probe_reads_a_dict_observation() -> None:
+    gymnasium_robotics = pytest.importorskip("gymnasium_robotics")
+    gym.register_envs(gymnasium_robotics)
+    from sb3_hiro.diagnostics import low_level_probe
+
+    model = HIRO("MultiInputPolicy", "PointMaze_UMaze-v3", buffer_size=100, high_buffer_size=100, seed=0)
+
+    def steer(low_obs: np.ndarray, deterministic: bool = True) -> np.ndarray:  # [observation (x, y zeroed), goal]
+        return np.clip(30 * low_obs[:, -2:] - low_obs[:, 2:4], -1, 1).astype(np.float32)
+
+    untrained = low_level_probe(model, "PointMaze_UMaze-v3", trials=20, fraction=0.1, seed=0)
+    steered = low_level_probe(model, "PointMaze_UMaze-v3", trials=20, fraction=0.1, seed=0, low_level=steer)
+    assert untrained.mean() > 0.9 and steered.mean() < 0.5

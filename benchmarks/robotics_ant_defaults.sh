@@ -1,0 +1,43 @@
+#!/usr/bin/env bash
+# Does HIRO's low level reach its subgoals on Gymnasium-Robotics' AntMaze_UMaze-v5, and with which goal
+# range, c, goal dims and reward scale? One run per setting, seed 0, to STEPS (default 150k), evaluated
+# every EVAL_FREQ (25k) x EVAL_EPISODES (5) with the low-level probe asking x, y moves of +-PROBE_MOVE
+# (default 1.0, the same distance whatever the goal range); each row also holds the low level's distance
+# to its own subgoals over the training windows (subgoal_distance_ratio). docs/RESULTS.md,
+# "Gymnasium-Robotics mazes".
+#   bash benchmarks/robotics_ant_defaults.sh [OUT] [SETTING ...]
+# SETTING (default: all, in this order):
+#   default   the packaged entry: goals x, y in +-10 (half the maze), c 10
+#   range5    goals x, y in +-5
+#   range2    goals x, y in +-2.5
+#   c20       c 20 (1 s of this ant, as c 10 is of the paper's, whose steps are twice as long)
+#   torso     goals x, y in +-10 and the torso's height (+-0.5) and orientation quaternion (+-1), the
+#             paper's goal without the joints (observation[0:5])
+#   reward0.1 the low level's reward x 0.1
+# Each setting's rows go in <OUT>/runs/hiro<_setting>_seed0.csv; <OUT>/curves.png draws them all.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+OUT="${1:-results/robotics_ant_defaults}"
+shift || true
+SETTINGS=("$@")
+[ ${#SETTINGS[@]} -gt 0 ] || SETTINGS=(default range5 range2 c20 torso reward0.1)
+STEPS="${STEPS:-150000}"
+MOVE="${PROBE_MOVE:-1.0}"
+COMMON=(--env AntMaze_UMaze-v5 --algos hiro --gym-packages gymnasium_robotics --seeds 0 --steps "$STEPS"
+  --eval-freq "${EVAL_FREQ:-25000}" --eval-episodes "${EVAL_EPISODES:-5}" --best-episodes 0 --workers 1
+  --probe-trials "${PROBE_TRIALS:-50}" --checkpoint --resume --out "$OUT")
+fraction() { python -c "print(min(1.0, $MOVE / $1))"; }  # the probe's share of the x, y half-range
+for setting in "${SETTINGS[@]}"; do
+  case "$setting" in
+    default) extra=(--probe-fraction "$(fraction 10)") ;;
+    range5) extra=(--set goal_half_range=5.0 --tag _range5 --probe-fraction "$(fraction 5)") ;;
+    range2) extra=(--set goal_half_range=2.5 --tag _range2 --probe-fraction "$(fraction 2.5)") ;;
+    c20) extra=(--set c=20 --tag _c20 --probe-fraction "$(fraction 10)") ;;
+    torso)
+      spec="{'goal_dims': {'achieved_goal': None, 'observation': (0, 1, 2, 3, 4)}, 'goal_half_range': (10, 10, 0.5, 1, 1, 1, 1)}"
+      extra=(--set "goal_spec=$spec" --tag _torso --probe-fraction "$(fraction 10)") ;;
+    reward0.1) extra=(--set intrinsic_reward_scale=0.1 --tag _reward0.1 --probe-fraction "$(fraction 10)") ;;
+    *) echo "unknown SETTING $setting (default range5 range2 c20 torso reward0.1)" >&2; exit 2 ;;
+  esac
+  python benchmarks/learning.py "${COMMON[@]}" "${extra[@]}"  # each run redraws the curves of all in OUT
+done
