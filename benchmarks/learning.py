@@ -57,6 +57,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import inspect
 import os
 import shutil
 import time
@@ -663,8 +664,8 @@ def plot(curves: list[dict[str, Any]], out: str, title: str) -> None:
     fig.savefig(Path(out) / "curves.png", dpi=80)
 
 
-#: the position of ``resume`` among :func:`run`'s arguments
-RUN_RESUME_INDEX = 12
+#: the position of ``resume`` among :func:`run`'s arguments (a retried Ray task sets it)
+RUN_RESUME_INDEX = list(inspect.signature(run).parameters).index("resume")
 
 
 def check_ray_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -> str:
