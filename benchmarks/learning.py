@@ -19,6 +19,11 @@ Usage::
 
     python benchmarks/learning.py --algos hiro --set high_actor_learning_rate=1e-4 --tag _hlr1e-4
 
+``--env-kwargs KEY=VALUE ... --tag NAME`` gives the env keyword arguments, for training and evaluation alike
+(the evaluation still takes the task's evaluation target), e.g. the release's uniform training targets of Push::
+
+    python benchmarks/learning.py --env PointPush-v0 --algos hiro --env-kwargs multi_target=True --tag _multi
+
 It writes ``runs/<algo>_seed<k>.csv`` (one row per evaluation), ``models/<algo>_seed<k>.zip``,
 ``curves.csv`` (mean and standard error over seeds), ``curves.png``, ``best/<algo>_seed<k>.csv`` (the model of
 the run's best evaluation re-evaluated on ``--best-episodes`` fresh episodes) and ``summary.csv`` (one row per
@@ -58,6 +63,7 @@ from __future__ import annotations
 import argparse
 import csv
 import inspect
+import json
 import os
 import shutil
 import time
@@ -154,20 +160,50 @@ def check_env_argument(
         parser.error(f"--env {env_id} has no entry in {path}; the entries: {sorted(entries)}")
 
 
-def parse_overrides(pairs: list[str]) -> dict[str, Any]:
-    """``KEY=VALUE`` pairs (``--set``) as HIRO keyword arguments; values are Python literals."""
+def parse_overrides(pairs: list[str], what: str = "--set", of: str = "a HIRO argument") -> dict[str, Any]:
+    """``KEY=VALUE`` pairs (``--set``, ``--env-kwargs``) as keyword arguments; values are Python literals."""
     import ast
 
     overrides = {}
     for pair in pairs:
         key, sep, value = pair.partition("=")
         if not sep or not key.isidentifier():
-            raise ValueError(f"--set expects KEY=VALUE with KEY a HIRO argument, got {pair!r}")
+            raise ValueError(f"{what} expects KEY=VALUE with KEY {of}, got {pair!r}")
         try:
             overrides[key] = ast.literal_eval(value)
         except (ValueError, SyntaxError):
             overrides[key] = value  # a bare string such as fun
     return overrides
+
+
+def check_settings_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -> dict[str, Any]:
+    """Check ``--set``, ``--env-kwargs`` and ``--tag`` (a usage error otherwise); return ``--set``'s overrides."""
+    try:
+        overrides = parse_overrides(args.set)
+        env_kwargs = parse_overrides(args.env_kwargs, what="--env-kwargs", of="an argument of the env")
+    except ValueError as error:
+        parser.error(str(error))
+    if overrides and not args.tag:
+        parser.error("--set changes the settings, so give the rows a --tag to tell them apart")
+    if env_kwargs and not args.tag:
+        parser.error("--env-kwargs changes the env, so give the rows a --tag to tell them apart")
+    if "evaluate" in env_kwargs:
+        parser.error("--env-kwargs evaluate=...: the protocol sets it (True for evaluation only); leave it out")
+    if overrides and set(FLAT) & set(args.algos):
+        parser.error("--set applies to HIRO's rows only; run td3 in a command of its own")
+    return overrides
+
+
+def check_env_kwargs(record: Path, env_kwargs: dict[str, Any] | None) -> None:
+    """A resumed run's env must be the checkpoint's: ``record`` holds the env kwargs it was trained with
+    (a checkpoint written before they were recorded had none)."""
+    trained = json.loads(record.read_text()) if record.exists() else {}
+    asked = json.loads(json.dumps(env_kwargs or {}, sort_keys=True))  # as the record holds them (tuples as lists)
+    if trained != asked:
+        raise ValueError(
+            f"--resume: the checkpoint beside {record} was trained with --env-kwargs {trained!r}, but this command asks "
+            f"for {asked!r}. Give the command the checkpoint's env, or another --out or --tag to start afresh"
+        )
 
 
 def make_model(algo: str, env: Any, params: dict[str, Any], overrides: dict[str, Any] | None, seed: int) -> tuple[Any, tuple]:
@@ -229,6 +265,7 @@ def run(
     diagnose_region: tuple[float, float, float, float] | None = None,
     gym_packages: tuple[str, ...] = (),
     conf_file: str | None = None,
+    env_kwargs: dict[str, Any] | None = None,
 ) -> str:
     """
     One seed of one algorithm; returns the path of its CSV.
@@ -259,6 +296,8 @@ def run(
     :param conf_file: the hyperparameter file whose entry for ``env_id`` the rows build on (hiro.yml's
         format; flat TD3 takes its learning rates, buffer, warm-up, batch, tau, discount, exploration
         noise and networks); ``None``: the packaged hyperparams/hiro.yml
+    :param env_kwargs: the env's keyword arguments, for training, evaluation and the probe alike (e.g.
+        ``{"multi_target": True}``); a resumed run must name the same (they are kept beside its checkpoint)
     """
     from sb3_hiro.cli import import_gym_packages
 
@@ -274,7 +313,7 @@ def run(
     from sb3_hiro.diagnostics import low_level_probe
 
     params = hiro_hyperparams(env_id, conf_file)
-    env = make_env(env_id)
+    env = make_env(env_id, env_kwargs=env_kwargs)
     goal_conditioned = isinstance(env.observation_space, gym.spaces.Dict)
     model, settings = make_model(algo, env, params, overrides, seed)
     name = f"{algo}{tag}"
@@ -285,7 +324,9 @@ def run(
     saved_buffer = saved.with_name(f"{name}_seed{seed}_replay_buffer.pkl")
     resumed_rows: list[dict[str, str]] = []
     resumed = resume and saved.exists() and saved_buffer.exists()
+    env_record = saved.with_name(f"{name}_seed{seed}_env_kwargs.json")
     if resumed:
+        check_env_kwargs(env_record, env_kwargs)
         loaded = type(model).load(saved, env=env)
         changed = [key for key in settings if not _same_setting(getattr(model, key, None), getattr(loaded, key, None))]
         if changed:
@@ -334,7 +375,8 @@ def run(
             return self.num_timesteps < steps
 
         def write(self, step: int) -> None:
-            row = {"algo": name, "seed": seed, "step": step, **evaluate(model, env_id, eval_episodes, seed)}
+            result = evaluate(model, env_id, eval_episodes, seed, env_kwargs=env_kwargs)
+            row = {"algo": name, "seed": seed, "step": step, **result}
             # the low level's distance to its subgoal at the windows' ends, averaged since the last evaluation
             for metric in ("subgoal_final_distance", "subgoal_distance_ratio"):
                 key = f"rollout/{metric}"
@@ -343,7 +385,8 @@ def run(
             # the low level alone, on fixed x, y subgoals (its own subgoals above move with the high level)
             row["low_level_probe"] = float("nan")
             if algo not in FLAT and probe_trials > 0 and model.representation is None:
-                row["low_level_probe"] = float(np.mean(low_level_probe(model, env_id, probe_trials, probe_fraction, seed)))
+                ratios = low_level_probe(model, env_id, probe_trials, probe_fraction, seed, env_kwargs=env_kwargs)
+                row["low_level_probe"] = float(np.mean(ratios))
             row["wall_s"] = round(time.time() - start, 1)
             score = _score(row)
             if best_episodes > 0 and (best["score"] is None or score > best["score"]):
@@ -362,6 +405,7 @@ def run(
                 model.save_replay_buffer(saved_buffer.with_suffix(".tmp.pkl"))
                 os.replace(saved.with_suffix(".tmp.zip"), saved)
                 os.replace(saved_buffer.with_suffix(".tmp.pkl"), saved_buffer)
+                env_record.write_text(json.dumps(env_kwargs or {}, sort_keys=True))
                 # the model of every evaluation is kept too (not its buffers), for diagnostics after the run
                 shutil.copyfile(saved, saved.with_name(f"{name}_seed{seed}_step{step}.zip"))
 
@@ -381,6 +425,7 @@ def run(
             best_episodes,
             seed,
             Path(out) / "best" / f"{name}_seed{seed}.csv",
+            env_kwargs,
         )
     return str(path)
 
@@ -393,6 +438,7 @@ def reevaluate_best(
     tag: str = "",
     best_episodes: int = 50,
     gym_packages: tuple[str, ...] = (),
+    env_kwargs: dict[str, Any] | None = None,
 ) -> dict[str, Any] | None:
     """
     The model of a run's best evaluation so far (``models/<row>_seed<k>_best.zip``) re-evaluated on
@@ -421,14 +467,15 @@ def reevaluate_best(
         print(f"{name} seed {seed}: no {'best model' if rows else 'evaluations'} in {out}; nothing to re-evaluate", flush=True)
         return None
     best_row = max(rows, key=_score)  # the first of equals: the earliest, as run() keeps it
-    model = (flat_class(algo) if algo in FLAT else HIRO).load(best_model, env=make_env(env_id))
+    model = (flat_class(algo) if algo in FLAT else HIRO).load(best_model, env=make_env(env_id, env_kwargs=env_kwargs))
     if model.num_timesteps != int(best_row["step"]):
         raise ValueError(
             f"--best-so-far: {best_model} was saved at step {model.num_timesteps}, but the best evaluation of {path} "
             f"is at step {best_row['step']}; the run's rows and its best model disagree (was the run resumed from an "
             "older checkpoint?)"
         )
-    return write_best(model, env_id, best_row, best_episodes, seed, Path(out) / "best" / f"{name}_seed{seed}.csv")
+    best_path = Path(out) / "best" / f"{name}_seed{seed}.csv"
+    return write_best(model, env_id, best_row, best_episodes, seed, best_path, env_kwargs)
 
 
 def write_diagnostics(
@@ -482,9 +529,17 @@ BEST_FIELDS = (
 FRESH_EPISODES = 100_000
 
 
-def write_best(model: Any, env_id: str, row: dict[str, Any], n_episodes: int, seed: int, path: Path) -> dict[str, Any]:
+def write_best(
+    model: Any,
+    env_id: str,
+    row: dict[str, Any],
+    n_episodes: int,
+    seed: int,
+    path: Path,
+    env_kwargs: dict[str, Any] | None = None,
+) -> dict[str, Any]:
     """Re-evaluate the model of the run's best evaluation on ``n_episodes`` fresh episodes; one CSV row."""
-    result = evaluate(model, env_id, n_episodes, seed, first_episode=FRESH_EPISODES)
+    result = evaluate(model, env_id, n_episodes, seed, first_episode=FRESH_EPISODES, env_kwargs=env_kwargs)
     best_row = {
         "algo": row["algo"],
         "seed": row["seed"],
@@ -754,11 +809,13 @@ def run_on_ray(
 def job_calls(args: argparse.Namespace, overrides: dict[str, Any], storage: str) -> list[tuple[Any, tuple]]:
     """The command's (function, arguments) per (algo, seed): :func:`run`, or :func:`reevaluate_best` for
     ``--best-so-far``, writing to ``storage`` (``--out``, or ``--storage`` for ``--ray``)."""
+    env_kwargs = parse_overrides(args.env_kwargs, what="--env-kwargs", of="an argument of the env") or None
     calls: list[tuple[Any, tuple]] = []
     for algo, seed in [(algo, seed) for seed in args.seeds for algo in args.algos]:
         if args.best_so_far:
             packages = tuple(args.gym_packages)
-            calls.append((reevaluate_best, (algo, args.env, seed, storage, args.tag, args.best_episodes, packages)))
+            call = (algo, args.env, seed, storage, args.tag, args.best_episodes, packages, env_kwargs)
+            calls.append((reevaluate_best, call))
             continue
         call = (
             algo,
@@ -779,6 +836,7 @@ def job_calls(args: argparse.Namespace, overrides: dict[str, Any], storage: str)
             tuple(args.diagnose_region) if args.diagnose_region else None,
             tuple(args.gym_packages),
             args.conf_file,
+            env_kwargs,
         )
         calls.append((run, call))
     return calls
@@ -801,7 +859,16 @@ def main() -> None:
         metavar="KEY=VALUE",
         help="HIRO keyword arguments over the task's entry, e.g. high_actor_learning_rate=1e-4 (needs --tag)",
     )
-    parser.add_argument("--tag", default="", help="suffix of the rows' names when --set is given, e.g. _hlr1e-4")
+    parser.add_argument(
+        "--env-kwargs",
+        nargs="+",
+        default=[],
+        metavar="KEY=VALUE",
+        help="the env's keyword arguments, for training and evaluation alike, e.g. multi_target=True (needs --tag)",
+    )
+    parser.add_argument(
+        "--tag", default="", help="suffix of the rows' names when --set or --env-kwargs is given, e.g. _hlr1e-4"
+    )
     parser.add_argument(
         "--conf-file",
         help="the hyperparameter file whose entry for --env the rows build on, in hiro.yml's format (rl-zoo3's "
@@ -885,14 +952,7 @@ def main() -> None:
         "--max-retries", type=int, default=3, help="with --ray: how often a run lost with its worker or node is started again"
     )
     args = parser.parse_args()
-    try:
-        overrides = parse_overrides(args.set)
-    except ValueError as error:
-        parser.error(str(error))
-    if overrides and not args.tag:
-        parser.error("--set changes the settings, so give the rows a --tag to tell them apart")
-    if overrides and set(FLAT) & set(args.algos):
-        parser.error("--set applies to HIRO's rows only; run td3 in a command of its own")
+    overrides = check_settings_arguments(parser, args)
     from sb3_hiro.cli import check_positive
 
     if not (args.plot_only or args.best_so_far):

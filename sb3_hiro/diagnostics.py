@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -46,7 +46,13 @@ def low_level_replaced(model: HIRO, low_level: LowLevel | None) -> Iterator[None
 
 
 def low_level_probe(
-    model: HIRO, env_id: str, trials: int = 50, fraction: float = 0.2, seed: int = 0, low_level: LowLevel | None = None
+    model: HIRO,
+    env_id: str,
+    trials: int = 50,
+    fraction: float = 0.2,
+    seed: int = 0,
+    low_level: LowLevel | None = None,
+    env_kwargs: dict[str, Any] | None = None,
 ) -> np.ndarray:
     """
     How far the low level gets towards fixed x, y subgoals in c steps.
@@ -61,6 +67,7 @@ def low_level_probe(
     :param fraction: the subgoals' x, y offsets are uniform in ``±fraction`` of the goal half-range
     :param seed: seeds the env, its random actions and the subgoals
     :param low_level: a low level to probe in place of the model's own (e.g. :func:`point_steering_controller`)
+    :param env_kwargs: the env's keyword arguments (``gym.make``'s)
     :return: x, y distance left after c steps / x, y distance asked for, one value per trial
     """
     if model.representation is not None:
@@ -74,7 +81,7 @@ def low_level_probe(
         raise ValueError(f"fraction must be in (0, 1] (a share of the goal half-range), got {fraction!r}")
     half_range = model.resolved_goal_half_range
     act = model.low_level_actions if low_level is None else low_level
-    env = gym.make(env_id)
+    env = gym.make(env_id, **(env_kwargs or {}))
     env.action_space.seed(seed)
     rng = np.random.default_rng(seed)
     ratios = np.empty(trials)

@@ -13,10 +13,16 @@ from typing import Any
 import numpy as np
 
 
-def make_env(env_id: str, evaluation: bool = False) -> Any:
+def make_env(env_id: str, evaluation: bool = False, env_kwargs: dict[str, Any] | None = None) -> Any:
     """
     The task's env: for evaluation on its evaluation target (``evaluate=True``) where it takes one; a
     goal-conditioned Dict env (Gymnasium-Robotics) reports its ``info["success"]`` as ``is_success``.
+
+    :param env_id: the Gymnasium ID
+    :param evaluation: the evaluation's env (its target), not the training one
+    :param env_kwargs: keyword arguments of the env (``gym.make``'s), for training and evaluation alike,
+        e.g. ``{"multi_target": True}``: the release's uniform training targets of Push; ``evaluate=True``
+        still sets the evaluation's target
     """
     import gymnasium as gym
     from gymnasium import spaces
@@ -24,11 +30,18 @@ def make_env(env_id: str, evaluation: bool = False) -> Any:
     from sb3_hiro.defaults import accepts_evaluate
     from sb3_hiro.dict_obs import SuccessInfo
 
-    env = gym.make(env_id, evaluate=True) if evaluation and accepts_evaluate(env_id) else gym.make(env_id)
+    kwargs = dict(env_kwargs or {})
+    if "evaluate" in kwargs:
+        raise ValueError(f"env_kwargs={kwargs!r}: evaluate is set by the protocol (True for evaluation only); leave it out")
+    if evaluation and accepts_evaluate(env_id):
+        kwargs["evaluate"] = True
+    env = gym.make(env_id, **kwargs)
     return SuccessInfo(env) if isinstance(env.observation_space, spaces.Dict) else env
 
 
-def evaluate(model: Any, env_id: str, n_episodes: int, seed: int, first_episode: int = 0) -> dict[str, float]:
+def evaluate(
+    model: Any, env_id: str, n_episodes: int, seed: int, first_episode: int = 0, env_kwargs: dict[str, Any] | None = None
+) -> dict[str, float]:
     """
     The paper's protocol: deterministic, evaluation target, success at the final step; on a task
     that reports no ``is_success`` (AntGather, scored by its reward: apples minus bombs), the
@@ -39,8 +52,9 @@ def evaluate(model: Any, env_id: str, n_episodes: int, seed: int, first_episode:
 
     :param first_episode: index of the first episode; episode ``k`` is reset with seed
         ``10_000 * (seed + 1) + k``, so other indices give fresh episodes
+    :param env_kwargs: the env's keyword arguments (:func:`make_env`)
     """
-    env = make_env(env_id, evaluation=True)
+    env = make_env(env_id, evaluation=True, env_kwargs=env_kwargs)
     successes, any_successes, distances, returns = [], [], [], []
     scored_by_success = False
     for episode in range(first_episode, first_episode + n_episodes):

@@ -176,6 +176,37 @@ def test_a_checkpointed_run_resumes_where_it_stopped(learning: ModuleType, tmp_p
         assert [int(row["step"]) for row in csv.DictReader(f)] == [100]
 
 
+def test_env_kwargs_reach_training_evaluation_and_resume(learning: ModuleType, tmp_path: Path) -> None:
+    """``--env-kwargs``: the training env and the evaluation's take them (the protocol still sets the evaluation's
+    target), and a checkpoint trained on another env is not resumed."""
+    from sb3_hiro.evaluation import make_env
+
+    multi = {"multi_target": True}
+    train, evaluation = make_env("PointPush-v0", env_kwargs=multi), make_env("PointPush-v0", True, multi)
+    assert train.unwrapped.multi_target and not train.unwrapped.evaluate
+    assert evaluation.unwrapped.multi_target and evaluation.unwrapped.evaluate
+    targets = set()
+    for k in range(5):
+        train.reset(seed=k)
+        targets.add(tuple(np.round(train.unwrapped.target, 3)))
+    assert len(targets) == 5  # the release's uniform training targets of Push, not the fixed one
+    with pytest.raises(ValueError, match="evaluate is set by the protocol"):
+        make_env("PointPush-v0", env_kwargs={"evaluate": True})
+    args = ("hiro", "PointPush-v0", 0)
+    learning.run(*args, 100, 100, 1, str(tmp_path), None, "_m", probe_trials=1, checkpoint=True, env_kwargs=multi)
+    saved = tmp_path / "checkpoints" / "hiro_m_seed0.zip"
+    before = saved.read_bytes()
+    with pytest.raises(
+        ValueError, match=r"trained with --env-kwargs \{'multi_target': True\}, but this command asks for \{\}"
+    ):
+        learning.run(*args, 200, 100, 1, str(tmp_path), None, "_m", probe_trials=1, checkpoint=True, resume=True)
+    assert saved.read_bytes() == before
+    path = learning.run(
+        *args, 200, 100, 1, str(tmp_path), None, "_m", probe_trials=1, checkpoint=True, resume=True, env_kwargs=multi
+    )
+    assert Path(path).read_text().count("\nhiro_m,") == 2
+
+
 def test_resume_refuses_a_checkpoint_of_other_settings(learning: ModuleType, tmp_path: Path) -> None:
     """A checkpoint trained with other settings is not silently resumed under this command's name; it is left as it was."""
     args = ("hiro", "PointMaze-v0", 0)
@@ -483,6 +514,9 @@ def test_run_scripts_refuse_an_unknown_choice(script: str, args: list[str], env:
         (["--eval-freq", "0"], "--eval-freq must be a positive number, got 0"),
         (["--workers", "0"], "--workers must be a positive number of processes, got 0"),
         (["--seeds", "0", "-1"], r"--seeds must be integers >= 0, got [0, -1]"),
+        (["--env-kwargs", "multi_target=True"], "--env-kwargs changes the env, so give the rows a --tag"),
+        (["--env-kwargs", "evaluate=True", "--tag", "_x"], "--env-kwargs evaluate=...: the protocol sets it"),
+        (["--env-kwargs", "=1", "--tag", "_x"], "--env-kwargs expects KEY=VALUE with KEY an argument of the env"),
     ],
 )
 def test_learning_benchmark_stops_on_bad_arguments_before_any_run(args, message, learning, monkeypatch, capsys, tmp_path):
