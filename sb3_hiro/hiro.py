@@ -394,9 +394,8 @@ class HIRO(OffPolicyAlgorithm):
                 n_envs=self.n_envs,
                 **low_kwargs,
             )
-        self._intrinsic_reward = variants.make_intrinsic_reward(
-            self.intrinsic_reward, self.sparse_reward_radius, self.intrinsic_reward_scale
-        )
+        reward = (self.intrinsic_reward, self.sparse_reward_radius, self.intrinsic_reward_scale)
+        self._intrinsic_reward = variants.make_intrinsic_reward(*reward)
         self._store_goal_dims = isinstance(self.replay_buffer, variants.GoalRelabelReplayBuffer)
         if getattr(self, "high_replay_buffer", None) is None:
             self.high_replay_buffer = HierarchicalReplayBuffer(
@@ -468,13 +467,7 @@ class HIRO(OffPolicyAlgorithm):
         return self._goals.half_range
 
     def flat_observations(self, obs: Any) -> np.ndarray:
-        """
-        Env observations as the flat float32 rows HIRO's goals, ``low_input`` and accessors read (a Dict
-        observation's entries laid out in a row, in the space's order).
-
-        :param obs: an observation or a batch, in the env's form
-        :return: shape (n, obs_dim)
-        """
+        """Env observations (in the env's form) as the flat float32 rows, shape (n, obs_dim), that the accessors read."""
         return self._forms.flat(obs)
 
     def high_level_input(self, obs: np.ndarray) -> th.Tensor | dict[str, th.Tensor]:
