@@ -10,6 +10,7 @@
 #   default   the packaged entry: goals x, y in +-10 (half the maze), c 10
 #   range5    goals x, y in +-5
 #   range2    goals x, y in +-2.5
+#             (both with the high level's exploration and target noises at the default's share of the range)
 #   c20       c 20 (1 s of this ant, as c 10 is of the paper's, whose steps are twice as long)
 #   torso     goals x, y in +-10 and the torso's height (+-0.5) and orientation quaternion (+-1), the
 #             paper's goal without the joints (observation[0:5])
@@ -30,8 +31,10 @@ fraction() { python -c "print(min(1.0, $MOVE / $1))"; }  # the probe's share of 
 for setting in "${SETTINGS[@]}"; do
   case "$setting" in
     default) extra=(--probe-fraction "$(fraction 10)") ;;
-    range5) extra=(--set goal_half_range=5.0 --tag _range5 --probe-fraction "$(fraction 5)") ;;
-    range2) extra=(--set goal_half_range=2.5 --tag _range2 --probe-fraction "$(fraction 2.5)") ;;
+    range5) extra=(--set goal_half_range=5.0 high_exploration_noise=0.5 high_target_policy_noise=0.1
+      high_target_noise_clip=0.25 --tag _range5 --probe-fraction "$(fraction 5)") ;;
+    range2) extra=(--set goal_half_range=2.5 high_exploration_noise=0.25 high_target_policy_noise=0.05
+      high_target_noise_clip=0.125 --tag _range2 --probe-fraction "$(fraction 2.5)") ;;
     c20) extra=(--set c=20 --tag _c20 --probe-fraction "$(fraction 10)") ;;
     torso)
       spec="{'goal_dims': {'achieved_goal': None, 'observation': (0, 1, 2, 3, 4)}, 'goal_half_range': (10, 10, 0.5, 1, 1, 1, 1)}"

@@ -643,6 +643,7 @@ def test_the_robotics_ant_settings_script_runs_each_setting_as_named(tmp_path: P
     models = {name: HIRO.load(tmp_path / "models" / f"{name}_seed0.zip") for name in names}
     assert models["hiro"].resolved_goal_half_range.tolist() == [10.0, 10.0] and models["hiro"].c == 10
     assert models["hiro_range2"].resolved_goal_half_range.tolist() == [2.5, 2.5]
+    assert (models["hiro_range2"].high_exploration_noise, models["hiro_range2"].high_target_noise_clip) == (0.25, 0.125)
     assert models["hiro_c20"].c == 20
     assert models["hiro_torso"].resolved_goal_half_range.tolist() == [10, 10, 0.5, 1, 1, 1, 1]
     assert models["hiro_reward0.1"].intrinsic_reward_scale == 0.1
