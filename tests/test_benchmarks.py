@@ -566,6 +566,26 @@ def test_training_episodes_outcomes_use_each_episodes_own_target(training_episod
     ends = np.array([False, True, False, True])
     outcomes = training_episodes.episode_outcomes(w, np.full(4, 2), nxt, ends, 2, (0, 1), (3, 4), 2.5)
     assert outcomes == [(0, pytest.approx(0.5), True, True), (2, pytest.approx(6.0), False, True)]
+    # --region: only the second episode's path enters the box round (0, 5)
+    paths = training_episodes.episode_states(w, np.full(4, 2), nxt, ends, 2)
+    assert [start for start, _ in paths] == [0, 2] and [len(states) for _, states in paths] == [5, 5]
+    assert [training_episodes.entered_region(states, (0, 1), (-1, 1, 4, 6)) for _, states in paths] == [False, True]
+
+
+def test_training_episodes_region_share_column(training_episodes, tmp_path, monkeypatch, capsys):
+    model = HIRO("MlpPolicy", "PointMaze-v0", learning_starts=10_000, seed=0, policy_kwargs={"net_arch": [16]})
+    model.learn(1100)
+    model.save_replay_buffer(tmp_path / "buffer.pkl")
+    out = tmp_path / "episodes.csv"
+    argv = ["training_episodes.py", "--env", "PointMaze-v0", "--buffer", str(tmp_path / "buffer.pkl"), "--out", str(out)]
+    monkeypatch.setattr(sys, "argv", [*argv, "--block", "500", "--region", "-100", "100", "-100", "100"])
+    training_episodes.main()
+    rows = out.read_text().splitlines()
+    assert rows[0].endswith(",region_share") and all(row.endswith(",1.0") for row in rows[1:])  # a box round everything
+    monkeypatch.setattr(sys, "argv", [*argv, "--region", "1", "0", "0", "1"])
+    with pytest.raises(SystemExit):
+        training_episodes.main()
+    assert "needs X_MIN < X_MAX" in capsys.readouterr().err
 
 
 def test_training_episodes_of_a_buffer_without_a_finished_episode(training_episodes, tmp_path, monkeypatch, capsys):

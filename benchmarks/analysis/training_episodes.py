@@ -17,6 +17,10 @@ Usage::
 
 ``--last-step`` (the checkpoint's step) dates the blocks of a buffer that has wrapped round; a buffer that has not
 starts at step 0. Only envs whose target is x, y (the Maze and Push tasks) are supported.
+
+``--region X_MIN X_MAX Y_MIN Y_MAX`` adds the share of each block's episodes whose path enters that x, y box
+(``region_share``), e.g. on PointPush-v0 the side of the block from which it can be pushed out of the way
+(``--region -6 -2 2 6``), which an episode pushing it straight ahead never visits.
 """
 
 from __future__ import annotations
@@ -32,6 +36,30 @@ from stable_baselines3.common.save_util import load_from_pkl
 import sb3_hiro  # noqa: F401  (registers the envs)
 
 FIELDS = ["step_from", "step_to", "episodes", "final_step_success", "any_step_success", "final_distance"]
+
+
+def episode_states(
+    windows: np.ndarray, lengths: np.ndarray, next_obs: np.ndarray, ends: np.ndarray, time_dim: int
+) -> list[tuple[int, np.ndarray]]:
+    """Per finished episode (in buffer order): its first window's index and its states, the state after its last
+    window included (the arguments as :func:`episode_outcomes`'s)."""
+    starts = np.flatnonzero(np.abs(windows[:, 0, time_dim]) < 1e-9)
+    episodes = []
+    for k, start in enumerate(starts):
+        end = starts[k + 1] if k + 1 < len(starts) else len(windows)
+        if not ends[end - 1]:
+            continue  # still running when the buffer was saved (or its start was overwritten)
+        states = np.concatenate([windows[i, : lengths[i]] for i in range(start, end)] + [next_obs[end - 1][None]])
+        episodes.append((int(start), states))
+    return episodes
+
+
+def entered_region(states: np.ndarray, xy_dims, region: tuple[float, float, float, float]) -> bool:
+    """Whether a path of states enters the x, y box ``region`` = (x_min, x_max, y_min, y_max)."""
+    x_dim, y_dim = xy_dims
+    x, y = states[:, x_dim], states[:, y_dim]
+    x_min, x_max, y_min, y_max = region
+    return bool(((x >= x_min) & (x <= x_max) & (y >= y_min) & (y <= y_max)).any())
 
 
 def episode_outcomes(
@@ -56,15 +84,10 @@ def episode_outcomes(
     :param radius: success distance.
     """
     goal_dims, target_dims = list(goal_dims), list(target_dims)
-    starts = np.flatnonzero(np.abs(windows[:, 0, time_dim]) < 1e-9)
     outcomes = []
-    for k, start in enumerate(starts):
-        end = starts[k + 1] if k + 1 < len(starts) else len(windows)
-        if not ends[end - 1]:
-            continue  # still running when the buffer was saved (or its start was overwritten)
-        states = np.concatenate([windows[i, : lengths[i]] for i in range(start, end)] + [next_obs[end - 1][None]])
+    for start, states in episode_states(windows, lengths, next_obs, ends, time_dim):
         distance = np.linalg.norm(states[:, goal_dims] - states[:, target_dims], axis=-1)
-        outcomes.append((int(start), float(distance[-1]), bool(distance[-1] < radius), bool((distance < radius).any())))
+        outcomes.append((start, float(distance[-1]), bool(distance[-1] < radius), bool((distance < radius).any())))
     return outcomes
 
 
@@ -75,7 +98,16 @@ def main() -> None:
     parser.add_argument("--block", type=int, default=50_000, help="env steps per row")
     parser.add_argument("--last-step", type=int, help="the step the buffer was saved at (for a buffer that has wrapped)")
     parser.add_argument("--out", help="also write the rows to this CSV")
+    parser.add_argument(
+        "--region",
+        nargs=4,
+        type=float,
+        metavar=("X_MIN", "X_MAX", "Y_MIN", "Y_MAX"),
+        help="also the share of episodes whose path enters this x, y box (region_share)",
+    )
     args = parser.parse_args()
+    if args.region and not (args.region[0] < args.region[1] and args.region[2] < args.region[3]):
+        parser.error(f"--region X_MIN X_MAX Y_MIN Y_MAX needs X_MIN < X_MAX and Y_MIN < Y_MAX, got {args.region}")
     if args.block <= 0:
         parser.error(f"--block must be a positive number of steps, got {args.block}")
     if not os.path.isfile(args.buffer):
@@ -105,6 +137,10 @@ def main() -> None:
     outcomes = episode_outcomes(
         windows, lengths, next_obs, ends, time_dim, spec["goal_indices"][:2], target_dims, task.success_distance
     )
+    entered = []
+    if args.region:
+        paths = episode_states(windows, lengths, next_obs, ends, time_dim)
+        entered = [entered_region(states, spec["goal_indices"][:2], tuple(args.region)) for _, states in paths]
     rows = []
     steps = np.array([first_step[start] for start, *_ in outcomes], dtype=np.int64)
     first_block = (int(steps.min()) // args.block) * args.block if len(steps) else 0
@@ -113,30 +149,33 @@ def main() -> None:
         if not mask.any():
             continue
         chosen = [o for o, m in zip(outcomes, mask, strict=True) if m]
-        rows.append(
-            {
-                "step_from": block_start,
-                "step_to": block_start + args.block,
-                "episodes": len(chosen),
-                "final_step_success": round(float(np.mean([o[2] for o in chosen])), 4),
-                "any_step_success": round(float(np.mean([o[3] for o in chosen])), 4),
-                "final_distance": round(float(np.mean([o[1] for o in chosen])), 3),
-            }
-        )
+        row = {
+            "step_from": block_start,
+            "step_to": block_start + args.block,
+            "episodes": len(chosen),
+            "final_step_success": round(float(np.mean([o[2] for o in chosen])), 4),
+            "any_step_success": round(float(np.mean([o[3] for o in chosen])), 4),
+            "final_distance": round(float(np.mean([o[1] for o in chosen])), 3),
+        }
+        if args.region:
+            row["region_share"] = round(float(np.mean(np.asarray(entered)[mask])), 4)
+        rows.append(row)
     print(
         f"{args.env}: {len(outcomes)} training episodes (with exploration noise), success distance {task.success_distance:g}"
     )
-    print("steps            episodes  final-step success  any-step success  final distance")
+    header = "steps            episodes  final-step success  any-step success  final distance"
+    print(header + ("  in region" if args.region else ""))
     for row in rows:
         span = f"{row['step_from'] // 1000:5d}k-{row['step_to'] // 1000:5d}k"
+        region = f"  {row['region_share']:9.3f}" if args.region else ""
         print(
             f"{span}  {row['episodes']:8d}  {row['final_step_success']:18.3f}  {row['any_step_success']:16.3f}"
-            f"  {row['final_distance']:14.2f}"
+            f"  {row['final_distance']:14.2f}{region}"
         )
     if args.out:
         os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
         with open(args.out, "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=FIELDS)
+            writer = csv.DictWriter(f, fieldnames=FIELDS + ["region_share"] * bool(args.region))
             writer.writeheader()
             writer.writerows(rows)
 
