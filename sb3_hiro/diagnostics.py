@@ -80,6 +80,10 @@ def low_level_probe(
     if not 0.0 < fraction <= 1.0:
         raise ValueError(f"fraction must be in (0, 1] (a share of the goal half-range), got {fraction!r}")
     half_range = model.resolved_goal_half_range
+    if len(half_range) < 2:
+        raise ValueError(
+            f"low_level_probe needs x, y as the first two goal dims; this model's goals have {len(half_range)} dim"
+        )
     act = model.low_level_actions if low_level is None else low_level
     env = gym.make(env_id, **(env_kwargs or {}))
     env.action_space.seed(seed)

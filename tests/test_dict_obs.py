@@ -185,3 +185,7 @@ def test_the_low_level_probe_reads_a_dict_observation() -> None:
     untrained = low_level_probe(model, "PointMaze_UMaze-v3", trials=20, fraction=0.1, seed=0)
     steered = low_level_probe(model, "PointMaze_UMaze-v3", trials=20, fraction=0.1, seed=0, low_level=steer)
     assert untrained.mean() > 0.9 and steered.mean() < 0.5
+    # a goal of one dim has no x, y to probe
+    one_dim = HIRO("MultiInputPolicy", "PointMaze_UMaze-v3", goal_spec={"goal_dims": (0,), "goal_half_range": 2.5}, seed=0)
+    with pytest.raises(ValueError, match="needs x, y as the first two goal dims; this model's goals have 1 dim"):
+        low_level_probe(one_dim, "PointMaze_UMaze-v3", trials=1)
