@@ -290,3 +290,15 @@ def test_save_load_with_variants(tmp_path):
 def test_bad_variant_options_get_a_clear_error(kwargs, match):
     with pytest.raises(ValueError, match=match):
         HIRO("MlpPolicy", TinyPointEnv(), **kwargs)
+
+
+def test_the_intrinsic_reward_scale_is_saved_and_loaded(tmp_path):
+    model = make_model(learning_starts=1000, intrinsic_reward_scale=0.25)
+    model.save(tmp_path / "model")
+    loaded = HIRO.load(tmp_path / "model", env=model.get_env())
+    assert loaded.intrinsic_reward_scale == 0.25
+    loaded.learn(20)
+    buf = loaded.replay_buffer
+    obs, next_obs = buf.observations[:20, 0], buf.next_observations[:20, 0]
+    expected = 0.25 * make_intrinsic_reward("l2")(obs[:, :2], obs[:, 2:], next_obs[:, :2])
+    np.testing.assert_allclose(buf.rewards[:20, 0], expected, atol=1e-6)
