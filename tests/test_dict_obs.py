@@ -189,3 +189,14 @@ def test_the_low_level_probe_reads_a_dict_observation() -> None:
     one_dim = HIRO("MultiInputPolicy", "PointMaze_UMaze-v3", goal_spec={"goal_dims": (0,), "goal_half_range": 2.5}, seed=0)
     with pytest.raises(ValueError, match="needs x, y as the first two goal dims; this model's goals have 1 dim"):
         low_level_probe(one_dim, "PointMaze_UMaze-v3", trials=1)
+
+
+def test_a_goal_over_two_entries_is_saved_and_loaded(tmp_path) -> None:
+    spec = {"goal_dims": {"achieved_goal": None, "observation": (2, 3)}, "goal_half_range": (3.0, 3.0, 1.0, 1.0)}
+    model = make(goal_spec=spec)
+    model.learn(100)
+    model.save(tmp_path / "model")
+    loaded = HIRO.load(tmp_path / "model", env=model.get_env())
+    assert loaded.resolved_goal_spec == model.resolved_goal_spec
+    obs = model.get_env().reset()
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
