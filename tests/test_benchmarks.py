@@ -528,12 +528,16 @@ def test_learning_benchmark_stops_on_bad_arguments_before_any_run(args, message,
     assert not (tmp_path / "out").exists()  # nothing started, nothing written
 
 
-def test_training_episodes_reads_the_exploring_episodes_from_a_saved_buffer(training_episodes, tmp_path, monkeypatch, capsys):
-    # 2 finished episodes of 500 steps and one still running when the buffer is saved
+def _point_buffer(tmp_path: Path, steps: int) -> tuple[HIRO, Path]:
+    """A PointMaze-v0 model trained ``steps`` warm-up steps (500-step episodes) and its saved replay buffers."""
     model = HIRO("MlpPolicy", "PointMaze-v0", learning_starts=10_000, seed=0, policy_kwargs={"net_arch": [16]})
-    model.learn(1200)
-    buffer = tmp_path / "buffer.pkl"
-    model.save_replay_buffer(buffer)
+    model.learn(steps)
+    model.save_replay_buffer(tmp_path / "buffer.pkl")
+    return model, tmp_path / "buffer.pkl"
+
+
+def test_training_episodes_reads_the_exploring_episodes_from_a_saved_buffer(training_episodes, tmp_path, monkeypatch, capsys):
+    model, buffer = _point_buffer(tmp_path, 1200)  # 2 finished episodes of 500 steps and one still running
     out = tmp_path / "episodes.csv"
     monkeypatch.setattr(
         sys,
@@ -573,11 +577,9 @@ def test_training_episodes_outcomes_use_each_episodes_own_target(training_episod
 
 
 def test_training_episodes_region_share_column(training_episodes, tmp_path, monkeypatch, capsys):
-    model = HIRO("MlpPolicy", "PointMaze-v0", learning_starts=10_000, seed=0, policy_kwargs={"net_arch": [16]})
-    model.learn(1100)
-    model.save_replay_buffer(tmp_path / "buffer.pkl")
+    _, buffer = _point_buffer(tmp_path, 1100)
     out = tmp_path / "episodes.csv"
-    argv = ["training_episodes.py", "--env", "PointMaze-v0", "--buffer", str(tmp_path / "buffer.pkl"), "--out", str(out)]
+    argv = ["training_episodes.py", "--env", "PointMaze-v0", "--buffer", str(buffer), "--out", str(out)]
     monkeypatch.setattr(sys, "argv", [*argv, "--block", "500", "--region", "-100", "100", "-100", "100"])
     training_episodes.main()
     rows = out.read_text().splitlines()
@@ -589,11 +591,9 @@ def test_training_episodes_region_share_column(training_episodes, tmp_path, monk
 
 
 def test_training_episodes_of_a_buffer_without_a_finished_episode(training_episodes, tmp_path, monkeypatch, capsys):
-    model = HIRO("MlpPolicy", "PointMaze-v0", learning_starts=10_000, seed=0, policy_kwargs={"net_arch": [16]})
-    model.learn(100)
-    model.save_replay_buffer(tmp_path / "buffer.pkl")
+    _, buffer = _point_buffer(tmp_path, 100)
     out = tmp_path / "episodes.csv"
-    argv = ["training_episodes.py", "--env", "PointMaze-v0", "--buffer", str(tmp_path / "buffer.pkl"), "--out", str(out)]
+    argv = ["training_episodes.py", "--env", "PointMaze-v0", "--buffer", str(buffer), "--out", str(out)]
     monkeypatch.setattr(sys, "argv", argv)
     training_episodes.main()
     assert "0 training episodes" in capsys.readouterr().out

@@ -83,12 +83,14 @@ def episode_outcomes(
     :param target_dims: indices of the target's x, y.
     :param radius: success distance.
     """
-    goal_dims, target_dims = list(goal_dims), list(target_dims)
-    outcomes = []
-    for start, states in episode_states(windows, lengths, next_obs, ends, time_dim):
-        distance = np.linalg.norm(states[:, goal_dims] - states[:, target_dims], axis=-1)
-        outcomes.append((start, float(distance[-1]), bool(distance[-1] < radius), bool((distance < radius).any())))
-    return outcomes
+    paths = episode_states(windows, lengths, next_obs, ends, time_dim)
+    return [(start, *path_outcome(states, goal_dims, target_dims, radius)) for start, states in paths]
+
+
+def path_outcome(states: np.ndarray, goal_dims, target_dims, radius: float) -> tuple[float, bool, bool]:
+    """An episode's final distance to its own target, final-step and any-step success, from its states."""
+    distance = np.linalg.norm(states[:, list(goal_dims)] - states[:, list(target_dims)], axis=-1)
+    return float(distance[-1]), bool(distance[-1] < radius), bool((distance < radius).any())
 
 
 def main() -> None:
@@ -134,13 +136,9 @@ def main() -> None:
         if args.last_step is None:
             parser.error("this buffer has wrapped round: give --last-step (the step it was saved at) to date its rows")
         first_step = first_step + args.last_step - int(lengths.sum())
-    outcomes = episode_outcomes(
-        windows, lengths, next_obs, ends, time_dim, spec["goal_indices"][:2], target_dims, task.success_distance
-    )
-    entered = []
-    if args.region:
-        paths = episode_states(windows, lengths, next_obs, ends, time_dim)
-        entered = [entered_region(states, spec["goal_indices"][:2], tuple(args.region)) for _, states in paths]
+    paths, xy = episode_states(windows, lengths, next_obs, ends, time_dim), spec["goal_indices"][:2]
+    outcomes = [(start, *path_outcome(states, xy, target_dims, task.success_distance)) for start, states in paths]
+    entered = [entered_region(states, xy, tuple(args.region)) for _, states in paths] if args.region else []
     rows = []
     steps = np.array([first_step[start] for start, *_ in outcomes], dtype=np.int64)
     first_block = (int(steps.min()) // args.block) * args.block if len(steps) else 0
