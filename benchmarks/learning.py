@@ -396,7 +396,7 @@ def run(
             with open(path, "a", newline="") as f:
                 csv.DictWriter(f, fieldnames=fields).writerow(row)
             if diagnose and algo not in FLAT and model.representation is None and not goal_conditioned:
-                write_diagnostics(model, env_id, row, diagnose_region, diagnostics_path)
+                write_diagnostics(model, env_id, row, diagnose_region, diagnostics_path, env_kwargs)
             print(f"{name} seed {seed} step {step}: {row}", flush=True)
             if checkpoint:
                 saved.parent.mkdir(parents=True, exist_ok=True)
@@ -479,13 +479,18 @@ def reevaluate_best(
 
 
 def write_diagnostics(
-    model: Any, env_id: str, row: dict[str, Any], region: tuple[float, float, float, float] | None, path: Path
+    model: Any,
+    env_id: str,
+    row: dict[str, Any],
+    region: tuple[float, float, float, float] | None,
+    path: Path,
+    env_kwargs: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """One row of ``--diagnose``: the high level's view from the evaluation start and the correction now."""
     from sb3_hiro.diagnostics import correction_snapshot, high_level_snapshot
 
     diagnostics = {key: row[key] for key in ("algo", "seed", "step", "success_rate")}
-    diagnostics |= high_level_snapshot(model, env_id, seed=10_000 * (int(row["seed"]) + 1))
+    diagnostics |= high_level_snapshot(model, env_id, seed=10_000 * (int(row["seed"]) + 1), env_kwargs=env_kwargs)
     if model.high_replay_buffer.size() > 0:
         diagnostics |= correction_snapshot(model, 1000, region)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -294,41 +294,92 @@ def subgoal_distance_by_dims(
     }
 
 
-def high_level_goal_saturation(model: HIRO, env_id: str, episodes: int = 2, threshold: float = 0.9, seed: int = 0) -> float:
+def high_level_goal_saturation(
+    model: HIRO,
+    env_id: str,
+    episodes: int = 2,
+    threshold: float = 0.9,
+    seed: int = 0,
+    env_kwargs: dict[str, Any] | None = None,
+) -> float:
     """
     How often the high level asks for goals at the edge of the goal range.
 
     The high level's actor ends in a tanh scaled to the goal range; where it sits at the edge, the
     high level picks among the corners of the range (a direction, not a place) and its gradient
-    through the tanh is nearly 0. Runs deterministic evaluation episodes (``evaluate=True``) and
-    looks at the goal proposed at each of the high level's decisions, as ``predict``'s state gives it.
+    through the tanh is nearly 0. Runs deterministic evaluation episodes (the evaluation protocol's
+    env, on its target) and looks at the goal proposed at each of the high level's decisions, as
+    ``predict``'s state gives it.
 
     :param model: a HIRO model
     :param env_id: the Gymnasium ID of its task
     :param episodes: number of evaluation episodes
     :param threshold: a goal dim counts as at the edge where ``|g| > threshold * half_range``
     :param seed: seeds the episodes
+    :param env_kwargs: the env's keyword arguments (``gym.make``'s)
     :return: the share of goal dims at the edge, over all decisions of all episodes
     """
     if episodes < 1:
         raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
+    _check_threshold(threshold)
+    goals = [w.goal for episode in range(episodes) for w in evaluation_windows(model, env_id, seed + episode, env_kwargs)]
+    return _edge_share(model, np.stack(goals), threshold)
+
+
+def _check_threshold(threshold: float) -> None:
     if not 0.0 < threshold < 1.0:
         raise ValueError(f"threshold must be in (0, 1) (a share of the goal half-range), got {threshold!r}")
-    env = gym.make(env_id, evaluate=True)
-    at_edge = []
-    for episode in range(episodes):
-        obs, _ = env.reset(seed=seed + episode)
-        state, start, done = None, True, False
-        while not done:
-            action, state = model.predict(obs, state=state, episode_start=np.array([start]), deterministic=True)
-            subgoals, steps = state
-            if steps[0] == 1:  # a goal was set at this step: g = subgoal position - s_t on the goal dims
-                goal = subgoals[0] - model.low_input.goal_dims(obs.astype(np.float32))
-                at_edge.append(np.abs(goal) > threshold * model.resolved_goal_half_range)
-            obs, _, terminated, truncated, _ = env.step(action)
-            start, done = False, terminated or truncated
+
+
+def _edge_share(model: HIRO, goals: np.ndarray, threshold: float) -> float:
+    """The share of the dims of ``goals`` (goal units, shape (n, goal_dim)) beyond ``threshold`` of the half-range."""
+    return float(np.mean(np.abs(goals) > threshold * model.resolved_goal_half_range))
+
+
+class Window(NamedTuple):
+    """One of the high level's decisions in an evaluation episode, and how the low level followed it."""
+
+    #: the raw flat observation s_t where the window starts
+    state: np.ndarray
+    #: the goal g_t proposed there (goal units: a change of the goal dims)
+    goal: np.ndarray
+    #: the x, y distance to the subgoal s_t + g_t left at the window's end, over the one asked for (g_t's x, y)
+    distance_ratio: float
+
+
+def evaluation_windows(model: HIRO, env_id: str, seed: int = 0, env_kwargs: dict[str, Any] | None = None) -> list[Window]:
+    """
+    The high level's decisions in one deterministic evaluation episode (the evaluation protocol's env,
+    on its target), read from ``predict``'s state: each window's start state, goal and distance ratio.
+
+    :param model: a HIRO model
+    :param env_id: the Gymnasium ID of its task
+    :param seed: seeds the episode
+    :param env_kwargs: the env's keyword arguments (``gym.make``'s)
+    :return: the episode's windows, in order
+    """
+    from sb3_hiro.evaluation import make_env
+
+    env = make_env(env_id, evaluation=True, env_kwargs=env_kwargs)
+    obs, _ = env.reset(seed=seed)
+    windows: list[Window] = []
+    state, start, done = None, True, False
+    opened: tuple[np.ndarray, np.ndarray] | None = None
+    while not done:
+        flat = model.flat_observations(obs)
+        action, state = model.predict(obs, state=state, episode_start=np.array([start]), deterministic=True)
+        subgoals, steps = state
+        if steps[0] == 1:  # a goal was set at this step: g = subgoal position - s_t on the goal dims
+            opened = (flat[0], subgoals[0] - model.low_input.goal_dims(flat)[0])
+        obs, _, terminated, truncated, _ = env.step(action)
+        start, done = False, bool(terminated or truncated)
+        if opened is not None and (steps[0] == model.c or done):
+            left = (subgoals[0] - model.low_input.goal_dims(model.flat_observations(obs))[0])[:2]
+            ratio = float(np.linalg.norm(left) / max(float(np.linalg.norm(opened[1][:2])), 1e-8))
+            windows.append(Window(opened[0], opened[1], ratio))
+            opened = None
     env.close()
-    return float(np.mean(at_edge))
+    return windows
 
 
 #: the compass directions of :func:`high_level_snapshot`'s probe goals, in degrees (0: +x, 90: +y)
@@ -336,7 +387,7 @@ PROBE_DIRECTIONS = (0, 45, 90, 135, 180, 225, 270, 315)
 
 
 def _high_q(model: HIRO, obs: np.ndarray, goals: np.ndarray) -> np.ndarray:
-    """min(Q1, Q2) of the high level's critic for raw observations and goals in goal units."""
+    """min(Q1, Q2) of the high level's critic for raw flat observations and goals in goal units."""
     import torch as th
 
     with th.no_grad():
@@ -346,67 +397,59 @@ def _high_q(model: HIRO, obs: np.ndarray, goals: np.ndarray) -> np.ndarray:
     return q.cpu().numpy()
 
 
-def high_level_snapshot(model: HIRO, env_id: str, seed: int = 0) -> dict[str, float]:
+def high_level_snapshot(
+    model: HIRO, env_id: str, seed: int = 0, env_kwargs: dict[str, Any] | None = None, threshold: float = 0.9
+) -> dict[str, float]:
     """
     What the high level proposes from the evaluation start state, what it thinks of it, and how the
-    low level follows, in one deterministic evaluation episode (``evaluate=True``).
+    low level follows, in one deterministic evaluation episode (the evaluation protocol's env, on its target).
 
     From the start state ``s_0``: the first goal's x, y (``goal0_x``, ``goal0_y``), its value
     ``min(Q1, Q2)(s_0, g_0)`` (``q_goal0``), and the value of probe goals at the full x, y half-range
     in each of :data:`PROBE_DIRECTIONS` (``q_dir<deg>``, other goal dims 0), with the best of them
-    (``best_probe_dir``) and its margin over the proposal (``q_best_probe_minus_goal0``). Over the
-    episode's windows: the mean value of the proposed goals (``q_mean``), and the low level's
-    distance to its subgoal at each window's end over its distance at the start (``low_ratio_mean``;
-    ``low_ratio_first`` for the first window).
+    (``best_probe_dir``), its margin over the proposal (``q_best_probe_minus_goal0``) and how far apart
+    the critic holds the directions (``q_dir_spread``: their values' range over their mean size; near
+    0, the critic barely tells one direction from another). Over the episode's windows: the mean
+    value of the proposed goals (``q_mean``), the share of their dims at
+    the edge of the goal range (``edge_share``, as :func:`high_level_goal_saturation`), and the low
+    level's x, y distance to its subgoal at each window's end over its distance at the start
+    (``low_ratio_mean``; ``low_ratio_first`` for the first window).
 
     :param model: a HIRO model with raw goals whose first two dims are x, y
-    :param env_id: its task (a maze task: it takes ``evaluate=True``)
+    :param env_id: its task
     :param seed: seeds the episode
+    :param env_kwargs: the env's keyword arguments (``gym.make``'s)
+    :param threshold: a goal dim counts as at the edge where ``|g| > threshold * half_range``
     :return: the numbers above
     """
     goal_dim = len(model.resolved_goal_half_range)
     if model.goal_representation != "raw" or goal_dim < 2:
-        raise ValueError("high_level_snapshot needs raw goals with x, y as their first two dims")
-    env = gym.make(env_id, evaluate=True)
-    obs, _ = env.reset(seed=seed)
-    obs = np.asarray(obs, dtype=np.float32)
-    row: dict[str, float] = {}
-    goal0 = model.high_level_goals(obs[None], deterministic=True)[0]
-    row["goal0_x"], row["goal0_y"] = float(goal0[0]), float(goal0[1])
-    row["q_goal0"] = float(_high_q(model, obs[None], goal0[None])[0])
+        raise ValueError(
+            f"high_level_snapshot needs raw goals with x, y as their first two dims, got "
+            f"goal_representation={model.goal_representation!r} with {goal_dim} goal dims"
+        )
+    _check_threshold(threshold)
+    windows = evaluation_windows(model, env_id, seed, env_kwargs)
+    states = np.stack([w.state for w in windows])
+    goals = np.stack([w.goal for w in windows])
+    row: dict[str, float] = {"goal0_x": float(goals[0, 0]), "goal0_y": float(goals[0, 1])}
+    row["q_goal0"] = float(_high_q(model, states[:1], goals[:1])[0])
     probes = np.zeros((len(PROBE_DIRECTIONS), goal_dim), dtype=np.float32)
     angles = np.deg2rad(np.asarray(PROBE_DIRECTIONS, dtype=np.float64))
     # the direction at the full half-range: a corner of the x, y box for the diagonals
     unit = np.stack([np.cos(angles), np.sin(angles)], axis=-1)
     unit /= np.abs(unit).max(axis=-1, keepdims=True)
     probes[:, :2] = unit * model.resolved_goal_half_range[:2]
-    q_probes = _high_q(model, np.repeat(obs[None], len(probes), axis=0), probes)
+    q_probes = _high_q(model, np.repeat(states[:1], len(probes), axis=0), probes)
     for direction, q in zip(PROBE_DIRECTIONS, q_probes, strict=True):
         row[f"q_dir{direction}"] = float(q)
     row["best_probe_dir"] = float(PROBE_DIRECTIONS[int(np.argmax(q_probes))])
     row["q_best_probe_minus_goal0"] = float(q_probes.max() - row["q_goal0"])
-
-    qs, ratios = [], []
-    state, start, done = None, True, False
-    window_start: np.ndarray | None = None
-    while not done:
-        action, state = model.predict(obs, state=state, episode_start=np.array([start]), deterministic=True)
-        subgoals, steps = state
-        if steps[0] == 1:  # a goal was set now: g = subgoal position - s_t
-            goal = subgoals[0] - model.low_input.goal_dims(obs)
-            qs.append(float(_high_q(model, obs[None], goal[None])[0]))
-            window_start = np.linalg.norm(goal[:2])
-        obs, _, terminated, truncated, _ = env.step(action)
-        obs = np.asarray(obs, dtype=np.float32)
-        start, done = False, terminated or truncated
-        if window_start is not None and (steps[0] == model.c or done):
-            left = np.linalg.norm((subgoals[0] - model.low_input.goal_dims(obs))[:2])
-            ratios.append(float(left / max(window_start, 1e-8)))
-            window_start = None
-    env.close()
-    row["q_mean"] = float(np.mean(qs))
-    row["low_ratio_first"] = ratios[0] if ratios else float("nan")
-    row["low_ratio_mean"] = float(np.mean(ratios)) if ratios else float("nan")
+    row["q_dir_spread"] = float((q_probes.max() - q_probes.min()) / max(float(np.abs(q_probes).mean()), 1e-8))
+    row["q_mean"] = float(_high_q(model, states, goals).mean())
+    row["edge_share"] = _edge_share(model, goals, threshold)
+    row["low_ratio_first"] = windows[0].distance_ratio
+    row["low_ratio_mean"] = float(np.mean([w.distance_ratio for w in windows]))
     return row
 
 

@@ -669,3 +669,29 @@ def test_the_robotics_ant_settings_script_runs_each_setting_as_named(tmp_path: P
     assert models["hiro_reward0.1"].intrinsic_reward_scale == 0.1
     bad = subprocess.run(["bash", str(script), str(tmp_path), "range7"], capture_output=True, text=True)
     assert bad.returncode == 2 and "unknown SETTING range7" in bad.stderr
+
+
+def test_high_level_checkpoints_reads_each_kept_model_on_the_runs_env(learning, tmp_path, monkeypatch, capsys):
+    """One row per kept model, in order of steps (``--every`` thins them, the last kept), on the env kwargs the run
+    was trained with; a folder without kept models is refused by name."""
+    import csv
+
+    script = _benchmark("analysis/high_level_checkpoints")
+    multi = {"multi_target": True}
+    args = ("hiro", "PointPush-v0", 0, 300, 100, 1, str(tmp_path), None, "_m")
+    learning.run(*args, probe_trials=0, checkpoint=True, env_kwargs=multi)
+    assert [step for step, _ in script.kept_models(tmp_path, "hiro_m", 0)] == [100, 200, 300]
+    assert script.trained_env_kwargs(tmp_path, "hiro_m", 0) == multi
+    out = tmp_path / "high_level.csv"
+    argv = ["high_level_checkpoints.py", "--run", str(tmp_path), "--env", "PointPush-v0", "--row", "hiro_m", "--out", str(out)]
+    monkeypatch.setattr(sys, "argv", [*argv, "--every", "2"])
+    script.main()
+    with open(out) as f:
+        rows = list(csv.DictReader(f))
+    assert [int(row["step"]) for row in rows] == [100, 300]
+    assert {"goal0_x", "q_dir_spread", "edge_share", "low_ratio_mean"} <= set(rows[0])
+    assert "step 300: goal0" in capsys.readouterr().out
+    monkeypatch.setattr(sys, "argv", [*argv[:-1], str(tmp_path / "other.csv"), "--seed", "1"])
+    with pytest.raises(SystemExit):
+        script.main()
+    assert "no hiro_m_seed1_step<N>.zip under" in capsys.readouterr().err

@@ -165,7 +165,24 @@ def test_high_level_snapshot_reads_the_proposal_and_the_probe_directions() -> No
     assert row["q_best_probe_minus_goal0"] == pytest.approx(max(qs) - row["q_goal0"])
     assert abs(row["goal0_x"]) <= 5.0 and abs(row["goal0_y"]) <= 5.0
     assert np.isfinite(row["low_ratio_first"]) and np.isfinite(row["low_ratio_mean"])
+    assert row["q_dir_spread"] == pytest.approx((max(qs) - min(qs)) / np.abs(qs).mean())
+    assert 0.0 <= row["edge_share"] <= 1.0
     assert row == high_level_snapshot(model, "PointMaze-v0", seed=3)  # deterministic
+
+
+def test_the_snapshot_counts_a_high_level_at_the_corner_of_its_range() -> None:
+    from sb3_hiro.diagnostics import evaluation_windows, high_level_snapshot
+
+    model = _point_model()
+    model.high_policy.actor = _ConstantGoal(-1.0, 2)
+    windows = evaluation_windows(model, "PointMaze-v0", seed=0)
+    assert len(windows) == 500 // model.c
+    corner = -model.resolved_goal_half_range
+    np.testing.assert_allclose(np.stack([w.goal for w in windows]), np.tile(corner, (len(windows), 1)))
+    row = high_level_snapshot(model, "PointMaze-v0", seed=0)
+    half_x, half_y = model.resolved_goal_half_range
+    assert (row["goal0_x"], row["goal0_y"], row["edge_share"]) == (-half_x, -half_y, 1.0)
+    assert row["low_ratio_mean"] == pytest.approx(np.mean([w.distance_ratio for w in windows]))
 
 
 def test_correction_snapshot_on_a_region_and_on_all_windows() -> None:

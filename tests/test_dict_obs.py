@@ -200,3 +200,16 @@ def test_a_goal_over_two_entries_is_saved_and_loaded(tmp_path) -> None:
     assert loaded.resolved_goal_spec == model.resolved_goal_spec
     obs = model.get_env().reset()
     np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+
+
+def test_the_high_level_snapshot_reads_a_dict_observation() -> None:
+    gymnasium_robotics = pytest.importorskip("gymnasium_robotics")
+    gym.register_envs(gymnasium_robotics)
+    from sb3_hiro.diagnostics import evaluation_windows, high_level_snapshot
+
+    model = HIRO("MultiInputPolicy", "PointMaze_UMaze-v3", buffer_size=100, high_buffer_size=100, seed=0)
+    windows = evaluation_windows(model, "PointMaze_UMaze-v3", seed=0, env_kwargs={"max_episode_steps": 30})
+    obs, _ = gym.make("PointMaze_UMaze-v3").reset(seed=0)
+    assert len(windows) == 30 // model.c and windows[0].state.shape == model.flat_observations(obs)[0].shape
+    row = high_level_snapshot(model, "PointMaze_UMaze-v3", seed=0, env_kwargs={"max_episode_steps": 30})
+    assert row["goal0_x"] == pytest.approx(windows[0].goal[0]) and 0.0 <= row["edge_share"] <= 1.0
