@@ -410,10 +410,10 @@ def high_level_snapshot(
     (``best_probe_dir``), its margin over the proposal (``q_best_probe_minus_goal0``) and how far apart
     the critic holds the directions (``q_dir_spread``: their values' range over their mean size; near
     0, the critic barely tells one direction from another). Over the episode's windows: the mean
-    value of the proposed goals (``q_mean``), the share of their dims at
-    the edge of the goal range (``edge_share``, as :func:`high_level_goal_saturation`), and the low
-    level's x, y distance to its subgoal at each window's end over its distance at the start
-    (``low_ratio_mean``; ``low_ratio_first`` for the first window).
+    value of the proposed goals (``q_mean``), the share of their dims at the edge of the goal range
+    (``edge_share``, as :func:`high_level_goal_saturation`), and the low level's x, y distance to its
+    subgoal at each window's end over its distance at the start (``low_ratio_mean``;
+    ``low_ratio_first`` for the first window).
 
     :param model: a HIRO model with raw goals whose first two dims are x, y
     :param env_id: its task
