@@ -568,10 +568,10 @@ def test_training_episodes_outcomes_use_each_episodes_own_target(training_episod
     nxt[1, :2] = (5.0, 0.5)  # the first ends 0.5 from its target
     nxt[3, :2] = (0.0, -1.0)  # the second ends 6 from its own
     ends = np.array([False, True, False, True])
-    outcomes = training_episodes.episode_outcomes(w, np.full(4, 2), nxt, ends, 2, (0, 1), (3, 4), 2.5)
+    paths = training_episodes.episode_states(w, np.full(4, 2), nxt, ends, 2)
+    outcomes = training_episodes.episode_outcomes(paths, (0, 1), (3, 4), 2.5)
     assert outcomes == [(0, pytest.approx(0.5), True, True), (2, pytest.approx(6.0), False, True)]
     # --region: only the second episode's path enters the box round (0, 5)
-    paths = training_episodes.episode_states(w, np.full(4, 2), nxt, ends, 2)
     assert [start for start, _ in paths] == [0, 2] and [len(states) for _, states in paths] == [5, 5]
     assert [training_episodes.entered_region(states, (0, 1), (-1, 1, 4, 6)) for _, states in paths] == [False, True]
 

@@ -42,7 +42,14 @@ def episode_states(
     windows: np.ndarray, lengths: np.ndarray, next_obs: np.ndarray, ends: np.ndarray, time_dim: int
 ) -> list[tuple[int, np.ndarray]]:
     """Per finished episode (in buffer order): its first window's index and its states, the state after its last
-    window included (the arguments as :func:`episode_outcomes`'s)."""
+    window included.
+
+    :param windows: ``(n, c, obs_dim)`` states of each window, oldest first.
+    :param lengths: ``(n,)`` number of valid steps of each window.
+    :param next_obs: ``(n, obs_dim)`` the state after each window.
+    :param ends: ``(n,)`` whether the episode ended with the window (its done or time-out flag).
+    :param time_dim: index of the time feature (0 at an episode's first state).
+    """
     starts = np.flatnonzero(np.abs(windows[:, 0, time_dim]) < 1e-9)
     episodes = []
     for k, start in enumerate(starts):
@@ -63,34 +70,20 @@ def entered_region(states: np.ndarray, xy_dims, region: tuple[float, float, floa
 
 
 def episode_outcomes(
-    windows: np.ndarray,
-    lengths: np.ndarray,
-    next_obs: np.ndarray,
-    ends: np.ndarray,
-    time_dim: int,
-    goal_dims,
-    target_dims,
-    radius: float,
+    paths: list[tuple[int, np.ndarray]], goal_dims, target_dims, radius: float
 ) -> list[tuple[int, float, bool, bool]]:
-    """Per finished episode (in buffer order): its first window's index, final distance, final-step and any-step success.
+    """Per episode: its first window's index, final distance to its own target, final-step and any-step success.
 
-    :param windows: ``(n, c, obs_dim)`` states of each window, oldest first.
-    :param lengths: ``(n,)`` number of valid steps of each window.
-    :param next_obs: ``(n, obs_dim)`` the state after each window.
-    :param ends: ``(n,)`` whether the episode ended with the window (its done or time-out flag).
-    :param time_dim: index of the time feature (0 at an episode's first state).
+    :param paths: the episodes as :func:`episode_states` gives them.
     :param goal_dims: indices of the agent's x, y.
     :param target_dims: indices of the target's x, y.
     :param radius: success distance.
     """
-    paths = episode_states(windows, lengths, next_obs, ends, time_dim)
-    return [(start, *path_outcome(states, goal_dims, target_dims, radius)) for start, states in paths]
-
-
-def path_outcome(states: np.ndarray, goal_dims, target_dims, radius: float) -> tuple[float, bool, bool]:
-    """An episode's final distance to its own target, final-step and any-step success, from its states."""
-    distance = np.linalg.norm(states[:, list(goal_dims)] - states[:, list(target_dims)], axis=-1)
-    return float(distance[-1]), bool(distance[-1] < radius), bool((distance < radius).any())
+    outcomes = []
+    for start, states in paths:
+        distance = np.linalg.norm(states[:, list(goal_dims)] - states[:, list(target_dims)], axis=-1)
+        outcomes.append((start, float(distance[-1]), bool(distance[-1] < radius), bool((distance < radius).any())))
+    return outcomes
 
 
 def main() -> None:
@@ -137,7 +130,7 @@ def main() -> None:
             parser.error("this buffer has wrapped round: give --last-step (the step it was saved at) to date its rows")
         first_step = first_step + args.last_step - int(lengths.sum())
     paths, xy = episode_states(windows, lengths, next_obs, ends, time_dim), spec["goal_indices"][:2]
-    outcomes = [(start, *path_outcome(states, xy, target_dims, task.success_distance)) for start, states in paths]
+    outcomes = episode_outcomes(paths, xy, target_dims, task.success_distance)
     entered = [entered_region(states, xy, tuple(args.region)) for _, states in paths] if args.region else []
     rows = []
     steps = np.array([first_step[start] for start, *_ in outcomes], dtype=np.int64)
