@@ -685,10 +685,14 @@ def test_high_level_checkpoints_reads_each_kept_model_on_the_runs_env(learning, 
     out = tmp_path / "high_level.csv"
     argv = ["high_level_checkpoints.py", "--run", str(tmp_path), "--env", "PointPush-v0", "--row", "hiro_m", "--out", str(out)]
     monkeypatch.setattr(sys, "argv", [*argv, "--every", "2"])
+    envs = []
+    snapshot = script.high_level_snapshot
+    monkeypatch.setattr(script, "high_level_snapshot", lambda *a, **kw: envs.append(kw["env_kwargs"]) or snapshot(*a, **kw))
     script.main()
     with open(out) as f:
         rows = list(csv.DictReader(f))
     assert [int(row["step"]) for row in rows] == [100, 300]
+    assert envs == [multi, multi]  # each episode on the env the run was trained on
     assert {"goal0_x", "q_dir_spread", "edge_share", "low_ratio_mean"} <= set(rows[0])
     assert "step 300: goal0" in capsys.readouterr().out
     monkeypatch.setattr(sys, "argv", [*argv[:-1], str(tmp_path / "other.csv"), "--seed", "1"])
