@@ -286,8 +286,8 @@ def run(
         smallest final distance; the earliest of equals) is kept as ``models/<row>_seed<k>_best.zip``
         and re-evaluated at the end on this many fresh episodes, into ``best/<row>_seed<k>.csv``
         (the paper's Table 1 reports the best policy of a run); 0: neither
-    :param diagnose: at each evaluation of a HIRO run, also write the high level's view from the
-        evaluation start and the correction of the latest windows
+    :param diagnose: at each evaluation of a HIRO run (raw goals; flat or Dict observations), also write
+        the high level's view from the evaluation start and the correction of the latest windows
         (:func:`sb3_hiro.diagnostics.high_level_snapshot`, :func:`~sb3_hiro.diagnostics.correction_snapshot`)
         to ``diagnostics/<row>_seed<k>.csv``, one row per evaluation
     :param diagnose_region: the x, y box (x_min, x_max, y_min, y_max) of window starts that the
@@ -307,15 +307,19 @@ def run(
     import torch as th
 
     th.set_num_threads(1)
-    import gymnasium as gym
     from stable_baselines3.common.callbacks import BaseCallback
 
     from sb3_hiro.diagnostics import low_level_probe
 
     params = hiro_hyperparams(env_id, conf_file)
     env = make_env(env_id, env_kwargs=env_kwargs)
-    goal_conditioned = isinstance(env.observation_space, gym.spaces.Dict)
     model, settings = make_model(algo, env, params, overrides, seed)
+    if diagnose and algo not in FLAT and model.representation is not None:
+        raise ValueError(
+            "--diagnose reads the high level's goals as moves in the env's own coordinates; this row's goals live "
+            f"in a learned space (goal_representation={model.goal_representation!r}). Drop --diagnose or use "
+            "goal_representation='raw'"
+        )
     name = f"{algo}{tag}"
 
     path = Path(out) / "runs" / f"{name}_seed{seed}.csv"
@@ -395,7 +399,7 @@ def run(
                 model.save(best_model)
             with open(path, "a", newline="") as f:
                 csv.DictWriter(f, fieldnames=fields).writerow(row)
-            if diagnose and algo not in FLAT and model.representation is None and not goal_conditioned:
+            if diagnose and algo not in FLAT and model.representation is None:
                 write_diagnostics(model, env_id, row, diagnose_region, diagnostics_path, env_kwargs)
             print(f"{name} seed {seed} step {step}: {row}", flush=True)
             if checkpoint:
@@ -488,9 +492,10 @@ def write_diagnostics(
 ) -> dict[str, Any]:
     """One row of ``--diagnose``: the high level's view from the evaluation start and the correction now."""
     from sb3_hiro.diagnostics import correction_snapshot, high_level_snapshot
+    from sb3_hiro.evaluation import episode_seed
 
     diagnostics = {key: row[key] for key in ("algo", "seed", "step", "success_rate")}
-    diagnostics |= high_level_snapshot(model, env_id, seed=10_000 * (int(row["seed"]) + 1), env_kwargs=env_kwargs)
+    diagnostics |= high_level_snapshot(model, env_id, seed=episode_seed(int(row["seed"])), env_kwargs=env_kwargs)
     if model.high_replay_buffer.size() > 0:
         diagnostics |= correction_snapshot(model, 1000, region)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -39,6 +39,14 @@ def make_env(env_id: str, evaluation: bool = False, env_kwargs: dict[str, Any] |
     return SuccessInfo(env) if isinstance(env.observation_space, spaces.Dict) else env
 
 
+def episode_seed(seed: int, episode: int = 0) -> int:
+    """
+    The reset seed of evaluation episode ``episode`` of a run seeded ``seed``: far from the training
+    env's seeds, and apart for each run and episode, so that every tool replays the same episodes.
+    """
+    return 10_000 * (seed + 1) + episode
+
+
 def evaluate(
     model: Any, env_id: str, n_episodes: int, seed: int, first_episode: int = 0, env_kwargs: dict[str, Any] | None = None
 ) -> dict[str, float]:
@@ -51,14 +59,14 @@ def evaluate(
     HIGL report; laxer than the paper's) and the mean final distance to the target.
 
     :param first_episode: index of the first episode; episode ``k`` is reset with seed
-        ``10_000 * (seed + 1) + k``, so other indices give fresh episodes
+        :func:`episode_seed` ``(seed, k)``, so other indices give fresh episodes
     :param env_kwargs: the env's keyword arguments (:func:`make_env`)
     """
     env = make_env(env_id, evaluation=True, env_kwargs=env_kwargs)
     successes, any_successes, distances, returns = [], [], [], []
     scored_by_success = False
     for episode in range(first_episode, first_episode + n_episodes):
-        obs, _ = env.reset(seed=10_000 * (seed + 1) + episode)
+        obs, _ = env.reset(seed=episode_seed(seed, episode))
         state, start, done, total, reached = None, True, False, 0.0, False
         info: dict[str, Any] = {}
         while not done:

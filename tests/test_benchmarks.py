@@ -341,12 +341,15 @@ def test_standard_errors_use_the_sample_deviation(learning: ModuleType) -> None:
     assert np.isnan(learning.standard_error([0.5])) and np.isnan(learning.standard_error([np.nan, 0.5]))
 
 
-def test_diagnose_writes_one_row_per_evaluation(learning: ModuleType, tmp_path: Path) -> None:
+@pytest.mark.parametrize("env_id", ["PointMaze-v0", "PointMaze_UMaze-v3"])
+def test_diagnose_writes_one_row_per_evaluation(learning: ModuleType, tmp_path: Path, env_id: str) -> None:
     import csv
 
+    if env_id.endswith("-v3"):  # Gymnasium-Robotics' Dict observations
+        pytest.importorskip("gymnasium_robotics")
     learning.run(
         "hiro",
-        "PointMaze-v0",
+        env_id,
         0,
         200,
         100,
@@ -356,11 +359,30 @@ def test_diagnose_writes_one_row_per_evaluation(learning: ModuleType, tmp_path: 
         best_episodes=0,
         diagnose=True,
         diagnose_region=(6.0, 10.0, 2.0, 10.0),
+        gym_packages=("gymnasium_robotics",) if env_id.endswith("-v3") else (),
     )
     with open(tmp_path / "diagnostics" / "hiro_seed0.csv") as f:
         rows = list(csv.DictReader(f))
     assert [int(row["step"]) for row in rows] == [100, 200]
     assert {"q_goal0", "best_probe_dir", "low_ratio_mean", "region_windows"} <= set(rows[0])
+
+
+def test_diagnose_refuses_a_learned_goal_space_by_name(learning: ModuleType, tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="--diagnose.*goal_representation='learned'"):
+        learning.run(
+            "hiro",
+            "PointMaze-v0",
+            0,
+            200,
+            100,
+            1,
+            str(tmp_path),
+            probe_trials=0,
+            best_episodes=0,
+            diagnose=True,
+            overrides={"goal_representation": "learned"},
+        )
+    assert not (tmp_path / "runs").exists()  # refused before anything is written
 
 
 def test_gymnasium_robotics_rows_hiro_and_td3_her(learning: ModuleType, tmp_path: Path) -> None:

@@ -31,6 +31,7 @@ import sb3_hiro  # noqa: F401  (registers the envs)
 from sb3_hiro import HIRO
 from sb3_hiro.cli import check_env_id
 from sb3_hiro.diagnostics import high_level_snapshot
+from sb3_hiro.evaluation import episode_seed
 
 
 def kept_models(run: Path, row: str, seed: int) -> list[tuple[int, Path]]:
@@ -72,7 +73,7 @@ def main() -> None:
     for step, path in models:
         model = HIRO.load(path, device="cpu", custom_objects={"buffer_size": 1, "high_buffer_size": 1})
         # the episode of learning.py --diagnose for this seed, so that the two read alike
-        row = {"step": step} | high_level_snapshot(model, args.env, seed=10_000 * (args.seed + 1), env_kwargs=env_kwargs)
+        row = {"step": step} | high_level_snapshot(model, args.env, seed=episode_seed(args.seed), env_kwargs=env_kwargs)
         rows.append(row)
         print(
             f"step {step}: goal0 ({row['goal0_x']:.2f}, {row['goal0_y']:.2f}), edge share {row['edge_share']:.2f}, "

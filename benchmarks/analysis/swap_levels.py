@@ -29,7 +29,7 @@ from pathlib import Path
 
 from sb3_hiro import HIRO
 from sb3_hiro.cli import check_env_id, check_model_file, check_positive
-from sb3_hiro.evaluation import evaluate, make_env
+from sb3_hiro.evaluation import episode_seed, evaluate, make_env
 
 
 def paired(high_path: str, low_path: str) -> HIRO:
@@ -51,7 +51,7 @@ def plot(args: argparse.Namespace, pairings: list[tuple[str, str, str]]) -> None
     fig, axes = plt.subplots(2, 2, figsize=(8.4, 8.4))
     for ax, (title, high_path, low_path) in zip(axes.flat, pairings, strict=True):
         env = make_env(args.env, evaluation=True)
-        draw_episode(ax, paired(high_path, low_path), env, 10_000 * (args.seed + 1), title)
+        draw_episode(ax, paired(high_path, low_path), env, episode_seed(args.seed), title)
         env.close()
     axes[0][0].legend(fontsize=7, loc="lower right")
     fig.tight_layout()
