@@ -1,6 +1,7 @@
 """
-A maze task seen from above: its layout, the agent's path in one deterministic episode of a HIRO model and
-the subgoals its high level proposed (the picture of the paper's Figure 4).
+A task seen from above: a maze's layout (or Gather's arena, with its apples and bombs), the agent's path in
+one deterministic episode of a HIRO model and the subgoals its high level proposed (the picture of the
+paper's Figure 4).
 
 The subgoals are drawn where the high level placed them (``s_t + g_t`` on x, y, the absolute position
 that the goal transition h keeps fixed), numbered in the order proposed. matplotlib is imported by the
@@ -18,9 +19,30 @@ if TYPE_CHECKING:
     from sb3_hiro.hiro import HIRO
 
 
+def _is_gather(env: gym.Env) -> bool:
+    from sb3_hiro_envs.gather_env import GatherEnv
+
+    return isinstance(env.unwrapped, GatherEnv)
+
+
+def _check_drawable(env: gym.Env) -> None:
+    if not (hasattr(env.unwrapped, "layout") or _is_gather(env)):
+        spec = env.spec.id if env.spec is not None else type(env.unwrapped).__name__
+        raise ValueError(
+            f"env {spec!r}: a trajectory figure draws this package's maze tasks (AntMaze, AntPush, AntFall and "
+            "their Point versions) and Gather; this env has neither a maze layout nor Gather's arena"
+        )
+
+
 def rollout(model: HIRO, env: gym.Env, seed: int) -> dict[str, Any]:
-    """One deterministic episode: the agent's x, y at each step and each new subgoal's x, y."""
+    """
+    One deterministic episode: the agent's x, y at each step and each new subgoal's x, y; the blocks where
+    the episode left them; on Gather, its objects (``x, y, kind, collected`` rows; kind 0 apple, 1 bomb).
+    """
+    _check_drawable(env)
     obs, _ = env.reset(seed=seed)
+    gather = _is_gather(env)
+    objects = (env.unwrapped.objects.copy(), env.unwrapped.kinds.copy()) if gather else None
     positions, subgoals = [obs[:2].copy()], []
     state, start, done, info = None, True, False, {}
     while not done:
@@ -30,7 +52,12 @@ def rollout(model: HIRO, env: gym.Env, seed: int) -> dict[str, Any]:
         obs, _, terminated, truncated, info = env.step(action)
         positions.append(obs[:2].copy())
         start, done = False, terminated or truncated
-    return {"positions": np.array(positions), "subgoals": np.array(subgoals), "info": info, "blocks": block_footprints(env)}
+    result = {"positions": np.array(positions), "subgoals": np.array(subgoals).reshape(-1, 2), "info": info}
+    result["blocks"] = [] if gather else block_footprints(env)
+    if objects is not None:
+        xy, kinds = objects
+        result["objects"] = np.column_stack((xy, kinds, ~env.unwrapped.alive))
+    return result
 
 
 def block_footprints(env: gym.Env) -> list[tuple[float, float, float, float]]:
@@ -48,10 +75,25 @@ def block_footprints(env: gym.Env) -> list[tuple[float, float, float, float]]:
     return footprints
 
 
+def draw_arena(ax: Any, env: gym.Env) -> None:
+    """Gather's arena, top-down: its walls (grey), at ``activity_range + 1`` on every side."""
+    from matplotlib.patches import Rectangle
+
+    wall = env.unwrapped.activity_range + 1
+    ax.add_patch(Rectangle((-wall, -wall), 2 * wall, 2 * wall, fill=False, edgecolor="0.45", lw=4))
+    ax.set_xlim(-wall - 0.5, wall + 0.5)
+    ax.set_ylim(-wall - 0.5, wall + 0.5)
+    ax.set_aspect("equal")
+
+
 def draw_layout(ax: Any, env: gym.Env) -> None:
     """Walls (grey), chasm (black) and movable blocks (red, where they start) of a maze env, top-down."""
     from matplotlib.patches import Rectangle
 
+    _check_drawable(env)
+    if _is_gather(env):
+        draw_arena(ax, env)
+        return
     unwrapped = env.unwrapped
     layout, size = unwrapped.layout, unwrapped.agent.cell_size
     rows, cols = layout.shape
@@ -68,8 +110,14 @@ def draw_layout(ax: Any, env: gym.Env) -> None:
     ax.set_aspect("equal")
 
 
-def draw_episode(ax: Any, model: HIRO, env: gym.Env, seed: int, title: str) -> bool:
-    """Draw the maze, one deterministic episode's path, its subgoals, the start and the target; returns its success."""
+def draw_episode(ax: Any, model: HIRO, env: gym.Env, seed: int, title: str) -> bool | None:
+    """
+    Draw the task, one deterministic episode's path, its subgoals and the start; a maze's target, or
+    Gather's apples (green) and bombs (black), filled where the episode collected them.
+
+    :return: the episode's success (``is_success`` at its final step); None on a task without a target
+        (Gather: its title gives the apples and bombs collected)
+    """
     result = rollout(model, env, seed)
     draw_layout(ax, env)
     path, subgoals = result["positions"], result["subgoals"]
@@ -88,13 +136,33 @@ def draw_episode(ax: Any, model: HIRO, env: gym.Env, seed: int, title: str) -> b
                 label="block at the end" if n == 0 else None,
             )
         )
+    if "objects" in result:
+        objects = result["objects"]
+        for kind, name, colour in ((0, "apple", "tab:green"), (1, "bomb", "black")):
+            for collected in (False, True):
+                rows = objects[(objects[:, 2] == kind) & (objects[:, 3].astype(bool) == collected)]
+                if len(rows):
+                    ax.scatter(
+                        rows[:, 0],
+                        rows[:, 1],
+                        s=70,
+                        marker="o" if kind == 0 else "X",
+                        facecolors=colour if collected else "none",
+                        edgecolors=colour,
+                        zorder=3,
+                        label=f"{name}, {'collected' if collected else 'left'}",
+                    )
     ax.plot(path[:, 0], path[:, 1], color="tab:blue", lw=1.5, label="agent")
     ax.scatter(subgoals[:, 0], subgoals[:, 1], color="tab:orange", s=18, zorder=3, label="subgoals")
     for n, (x, y) in enumerate(subgoals):
         ax.annotate(str(n), (x, y), fontsize=6, color="tab:orange", xytext=(2, 2), textcoords="offset points")
+    ax.scatter([path[0, 0]], [path[0, 1]], marker="o", s=40, color="black", zorder=4, label="start")
+    info = result["info"]
+    if "objects" in result:
+        ax.set_title(f"{title}: {info['apples']} apples, {info['bombs']} bombs", fontsize=9)
+        return None
     target = env.unwrapped.target
     ax.scatter([target[0]], [target[1]], marker="*", s=180, color="tab:green", zorder=4, label="target")
-    ax.scatter([path[0, 0]], [path[0, 1]], marker="o", s=40, color="black", zorder=4, label="start")
-    success = bool(result["info"].get("is_success", False))
+    success = bool(info.get("is_success", False))
     ax.set_title(f"{title}: {'success' if success else 'no success'}", fontsize=9)
     return success

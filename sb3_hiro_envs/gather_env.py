@@ -231,6 +231,11 @@ class GatherEnv(HIROMujocoEnv):
         super().__init__(agent_obj, model_path, observation_space, 0.05, render_mode, width, height, camera_name)
         self._object_sites = [self.model.site(f"object_{k}").id for k in range(n_objects)]
 
+    @property
+    def alive(self) -> np.ndarray:
+        """Which of ``objects`` (kinds in ``kinds``) are still in the arena: a copy, True where not yet collected."""
+        return self._alive.copy()
+
     def _hidden_indices(self) -> tuple[int, ...]:
         start = self.agent.obs_dim + 1
         return tuple(range(start, start + 2 * self.n_bins))

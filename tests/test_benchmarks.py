@@ -65,6 +65,41 @@ def test_trajectory_figure_draws_a_pushed_block_where_the_episode_left_it() -> N
     env.close()
 
 
+def test_trajectory_figure_of_gather_marks_the_objects_the_episode_collected() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sb3_hiro import HIRO
+    from sb3_hiro.evaluation import make_env
+    from sb3_hiro.trajectories import draw_episode, rollout
+
+    env = make_env("AntGather-v0", evaluation=True)
+    model = HIRO("MlpPolicy", env, buffer_size=100, high_buffer_size=10, seed=0)
+    result = rollout(model, env, seed=3)
+    objects = result["objects"]
+    assert objects.shape == (16, 4) and objects[:, 2].tolist() == [0] * 8 + [1] * 8  # x, y, kind, collected
+    np.testing.assert_array_equal(objects[:, 3].astype(bool), ~env.unwrapped.alive)
+    assert result["blocks"] == [] and len(result["positions"]) >= 2
+    fig, ax = plt.subplots()
+    assert draw_episode(ax, model, env, 3, "AntGather-v0") is None  # no target: no success to report
+    assert ax.get_title().startswith("AntGather-v0: ") and "apples" in ax.get_title()
+    plt.close(fig)
+    env.close()
+
+
+def test_trajectory_figure_refuses_an_env_it_cannot_draw_by_name() -> None:
+    import gymnasium as gym
+
+    from sb3_hiro.trajectories import rollout
+
+    env = gym.make("Pendulum-v1")
+    with pytest.raises(ValueError, match="'Pendulum-v1'.*neither a maze layout nor Gather"):
+        rollout(None, env, seed=0)  # type: ignore[arg-type]
+    env.close()
+
+
 def test_every_hiro_row_builds_on_pointmaze(learning: ModuleType) -> None:
     params = {**learning.hiro_hyperparams("PointMaze-v0"), "buffer_size": 1000, "high_buffer_size": 1000}
     for algo, row in learning.ALGOS.items():

@@ -329,6 +329,9 @@ def test_gather_counts_apples_and_bombs() -> None:
     env.data.qpos[:2] = bomb
     _, reward, _, _, info = env.step(np.zeros(8))
     assert reward == -1.0 and info["apples"] == 1 and info["bombs"] == 1
+    assert np.flatnonzero(~env.alive).tolist() == [0, 8]  # the collected ones
+    env.alive[:] = False  # a copy: the env's own record is not written through it
+    assert env.alive.sum() == 14
 
 
 def test_gather_ends_when_the_ant_falls() -> None:

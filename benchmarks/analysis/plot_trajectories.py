@@ -1,6 +1,6 @@
 """
-Top-down map of a maze task with the agent's path in an evaluation episode and the subgoals the
-high level proposed (the picture of the paper's Figure 4).
+Top-down map of a maze task (or Gather's arena, with its apples and bombs) with the agent's path in an
+evaluation episode and the subgoals the high level proposed (the picture of the paper's Figure 4).
 
 Usage::
 
@@ -15,11 +15,10 @@ from __future__ import annotations
 
 import argparse
 
-import gymnasium as gym
-
 import sb3_hiro  # noqa: F401  (registers the envs)
 from sb3_hiro import HIRO
 from sb3_hiro.cli import check_env_id, check_model_file, check_positive
+from sb3_hiro.evaluation import make_env
 from sb3_hiro.trajectories import draw_episode
 
 
@@ -41,7 +40,7 @@ def main() -> None:
     import matplotlib.pyplot as plt
 
     model = HIRO.load(args.model, custom_objects={"buffer_size": 1, "high_buffer_size": 1})
-    env = gym.make(args.env, evaluate=True)
+    env = make_env(args.env, evaluation=True)  # the evaluation's target, on a task that has one
     fig, axes = plt.subplots(1, args.episodes, figsize=(4.2 * args.episodes, 4.2), squeeze=False)
     for k, ax in enumerate(axes[0]):
         draw_episode(ax, model, env, args.seed + k, f"{args.env} episode {k}")
