@@ -1,7 +1,7 @@
 """
-A task seen from above: a maze's layout (or Gather's arena, with its apples and bombs), the agent's path in
-one deterministic episode of a HIRO model and the subgoals its high level proposed (the picture of the
-paper's Figure 4).
+A task seen from above: a maze's layout (this package's or Gymnasium-Robotics'; or Gather's arena, with its
+apples and bombs), the agent's path in one deterministic episode of a HIRO model and the subgoals its high
+level proposed (the picture of the paper's Figure 4).
 
 The subgoals are drawn where the high level placed them (``s_t + g_t`` on x, y, the absolute position
 that the goal transition h keeps fixed), numbered in the order proposed. matplotlib is imported by the
@@ -19,41 +19,51 @@ if TYPE_CHECKING:
     from sb3_hiro.hiro import HIRO
 
 
-def _is_gather(env: gym.Env) -> bool:
+def _task_kind(env: gym.Env) -> str:
+    """``"maze"`` (this package's mazes), ``"gather"`` or ``"robotics"`` (Gymnasium-Robotics' mazes)."""
     from sb3_hiro_envs.gather_env import GatherEnv
 
-    return isinstance(env.unwrapped, GatherEnv)
+    unwrapped = env.unwrapped
+    if isinstance(unwrapped, GatherEnv):
+        return "gather"
+    if hasattr(unwrapped, "layout"):
+        return "maze"
+    if hasattr(getattr(unwrapped, "maze", None), "maze_map"):
+        return "robotics"
+    spec = env.spec.id if env.spec is not None else type(unwrapped).__name__
+    raise ValueError(
+        f"env {spec!r}: a trajectory figure draws this package's maze tasks (AntMaze, AntPush, AntFall and their "
+        "Point versions), Gather and Gymnasium-Robotics' mazes; this env is none of them"
+    )
 
 
-def _check_drawable(env: gym.Env) -> None:
-    if not (hasattr(env.unwrapped, "layout") or _is_gather(env)):
-        spec = env.spec.id if env.spec is not None else type(env.unwrapped).__name__
-        raise ValueError(
-            f"env {spec!r}: a trajectory figure draws this package's maze tasks (AntMaze, AntPush, AntFall and "
-            "their Point versions) and Gather; this env has neither a maze layout nor Gather's arena"
-        )
+def _position(obs: Any) -> np.ndarray:
+    """The agent's x, y: the first two entries of a flat observation, a Dict's ``achieved_goal``."""
+    return (obs["achieved_goal"] if isinstance(obs, dict) else obs)[:2].copy()
 
 
 def rollout(model: HIRO, env: gym.Env, seed: int) -> dict[str, Any]:
     """
-    One deterministic episode: the agent's x, y at each step and each new subgoal's x, y; the blocks where
-    the episode left them; on Gather, its objects (``x, y, kind, collected`` rows; kind 0 apple, 1 bomb).
+    One deterministic episode: the agent's x, y at each step and each new subgoal's x, y (the goal's first
+    two dims), the target, the blocks where the episode left them; on Gather, its objects
+    (``x, y, kind, collected`` rows; kind 0 apple, 1 bomb) and no target.
     """
-    _check_drawable(env)
+    kind = _task_kind(env)
     obs, _ = env.reset(seed=seed)
-    gather = _is_gather(env)
-    objects = (env.unwrapped.objects.copy(), env.unwrapped.kinds.copy()) if gather else None
-    positions, subgoals = [obs[:2].copy()], []
+    objects = (env.unwrapped.objects.copy(), env.unwrapped.kinds.copy()) if kind == "gather" else None
+    target = {"maze": lambda: env.unwrapped.target, "robotics": lambda: obs["desired_goal"]}.get(kind, lambda: None)()
+    positions, subgoals = [_position(obs)], []
     state, start, done, info = None, True, False, {}
     while not done:
         action, state = model.predict(obs, state=state, episode_start=np.array([start]), deterministic=True)
         if state[1][0] == 1:  # a goal was set at this step
             subgoals.append(state[0][0, :2].copy())
         obs, _, terminated, truncated, info = env.step(action)
-        positions.append(obs[:2].copy())
+        positions.append(_position(obs))
         start, done = False, terminated or truncated
     result = {"positions": np.array(positions), "subgoals": np.array(subgoals).reshape(-1, 2), "info": info}
-    result["blocks"] = [] if gather else block_footprints(env)
+    result["target"] = None if target is None else np.array(target[:2], dtype=np.float64)
+    result["blocks"] = block_footprints(env) if kind == "maze" else []
     if objects is not None:
         xy, kinds = objects
         result["objects"] = np.column_stack((xy, kinds, ~env.unwrapped.alive))
@@ -86,13 +96,35 @@ def draw_arena(ax: Any, env: gym.Env) -> None:
     ax.set_aspect("equal")
 
 
-def draw_layout(ax: Any, env: gym.Env) -> None:
-    """Walls (grey), chasm (black) and movable blocks (red, where they start) of a maze env, top-down."""
+def draw_robotics_maze(ax: Any, env: gym.Env) -> None:
+    """A Gymnasium-Robotics maze, top-down: its wall cells (grey), from its ``maze_map``."""
     from matplotlib.patches import Rectangle
 
-    _check_drawable(env)
-    if _is_gather(env):
+    maze = env.unwrapped.maze
+    size = maze.maze_size_scaling
+    for i, row in enumerate(maze.maze_map):
+        for j, cell in enumerate(row):
+            if cell == 1:
+                x, y = maze.cell_rowcol_to_xy(np.array([i, j]))
+                ax.add_patch(Rectangle((x - size / 2, y - size / 2), size, size, color="0.45"))
+    ax.set_xlim(-maze.x_map_center, maze.x_map_center)
+    ax.set_ylim(-maze.y_map_center, maze.y_map_center)
+    ax.set_aspect("equal")
+
+
+def draw_layout(ax: Any, env: gym.Env) -> None:
+    """
+    Walls (grey), chasm (black) and movable blocks (red, where they start) of a maze env, top-down;
+    Gather's arena (:func:`draw_arena`) and Gymnasium-Robotics' mazes (:func:`draw_robotics_maze`) too.
+    """
+    from matplotlib.patches import Rectangle
+
+    kind = _task_kind(env)
+    if kind == "gather":
         draw_arena(ax, env)
+        return
+    if kind == "robotics":
+        draw_robotics_maze(ax, env)
         return
     unwrapped = env.unwrapped
     layout, size = unwrapped.layout, unwrapped.agent.cell_size
@@ -161,7 +193,7 @@ def draw_episode(ax: Any, model: HIRO, env: gym.Env, seed: int, title: str) -> b
     if "objects" in result:
         ax.set_title(f"{title}: {info['apples']} apples, {info['bombs']} bombs", fontsize=9)
         return None
-    target = env.unwrapped.target
+    target = result["target"]
     ax.scatter([target[0]], [target[1]], marker="*", s=180, color="tab:green", zorder=4, label="target")
     success = bool(info.get("is_success", False))
     ax.set_title(f"{title}: {'success' if success else 'no success'}", fontsize=9)

@@ -89,13 +89,65 @@ def test_trajectory_figure_of_gather_marks_the_objects_the_episode_collected() -
     env.close()
 
 
+def test_trajectory_figure_of_a_gymnasium_robotics_maze() -> None:
+    pytest.importorskip("gymnasium_robotics")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sb3_hiro import HIRO
+    from sb3_hiro.cli import import_gym_packages
+    from sb3_hiro.evaluation import make_env
+    from sb3_hiro.trajectories import draw_episode, rollout
+
+    import_gym_packages(["gymnasium_robotics"])
+    env = make_env("PointMaze_UMaze-v3", evaluation=True)
+    model = HIRO("MultiInputPolicy", env, buffer_size=100, high_buffer_size=10, seed=0)
+    first, _ = env.reset(seed=5)
+    result = rollout(model, env, seed=5)
+    np.testing.assert_allclose(result["positions"][0], first["achieved_goal"])  # x, y from the Dict's achieved_goal
+    np.testing.assert_allclose(result["target"], first["desired_goal"])
+    assert result["subgoals"].shape[1] == 2 and result["blocks"] == []
+    fig, ax = plt.subplots()
+    assert draw_episode(ax, model, env, 5, "PointMaze_UMaze-v3") in (True, False)
+    walls = sum(cell == 1 for row in env.unwrapped.maze.maze_map for cell in row)
+    assert len(ax.patches) == walls
+    plt.close(fig)
+    env.close()
+
+
+@pytest.mark.parametrize(("env_id", "packages"), [("AntGather-v0", []), ("PointMaze_UMaze-v3", ["gymnasium_robotics"])])
+def test_plot_trajectories_draws_gather_and_robotics_mazes(env_id: str, packages: list[str], tmp_path: Path) -> None:
+    from sb3_hiro import HIRO
+    from sb3_hiro.cli import import_gym_packages
+    from sb3_hiro.evaluation import make_env
+
+    for package in packages:
+        pytest.importorskip(package)
+    import_gym_packages(packages)
+    env = make_env(env_id)
+    policy = "MultiInputPolicy" if packages else "MlpPolicy"
+    HIRO(policy, env, buffer_size=100, high_buffer_size=10, seed=0).save(tmp_path / "model.zip")
+    extra = ["--gym-packages", *packages] if packages else []
+    args = ["--model", str(tmp_path / "model.zip"), "--env", env_id, "--out", str(tmp_path / "t.png"), *extra]
+    result = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / "analysis" / "plot_trajectories.py"), *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert (tmp_path / "t.png").stat().st_size > 0
+
+
 def test_trajectory_figure_refuses_an_env_it_cannot_draw_by_name() -> None:
     import gymnasium as gym
 
     from sb3_hiro.trajectories import rollout
 
     env = gym.make("Pendulum-v1")
-    with pytest.raises(ValueError, match="'Pendulum-v1'.*neither a maze layout nor Gather"):
+    with pytest.raises(ValueError, match="'Pendulum-v1'.*Gymnasium-Robotics' mazes; this env is none of them"):
         rollout(None, env, seed=0)  # type: ignore[arg-type]
     env.close()
 

@@ -1,5 +1,6 @@
 """
-Top-down map of a maze task (or Gather's arena, with its apples and bombs) with the agent's path in an
+Top-down map of a maze task (this package's, or Gymnasium-Robotics' with ``--gym-packages
+gymnasium_robotics``; or Gather's arena, with its apples and bombs) with the agent's path in an
 evaluation episode and the subgoals the high level proposed (the picture of the paper's Figure 4).
 
 Usage::
@@ -29,9 +30,15 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=1)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", default="trajectory.png")
+    parser.add_argument(
+        "--gym-packages",
+        nargs="+",
+        default=[],
+        help="modules to import first, to register their envs (e.g. gymnasium_robotics for its mazes)",
+    )
     args = parser.parse_args()
     check_model_file(parser, "--model", args.model)
-    check_env_id(parser, "--env", args.env)
+    check_env_id(parser, "--env", args.env, args.gym_packages)
     check_positive(parser, episodes=args.episodes)
 
     import matplotlib
