@@ -54,10 +54,13 @@ def plot_seeds(out: Path, title: str, paper: float | None = None) -> Path:
         for number, (seed, rows) in enumerate(sorted(seeds.items())):
             steps = [int(row["step"]) for row in rows]
             values = [float(row.get(key) or "nan") for row in rows]
-            ax.plot(steps, values, color=f"C{number}", linestyle=styles[index % len(styles)], label=f"{algo}, seed {seed}")
+            style = {"color": f"C{number}", "linestyle": styles[index % len(styles)], "label": f"{algo}, seed {seed}"}
+            # a marker per evaluation, so that a run's first row shows before it has a line
+            ax.plot(steps, values, marker=".", markersize=4, **style)
     if paper is not None:
         ax.axhline(paper, color="black", linestyle="--", linewidth=1, label=f"paper (best of 10M steps): {paper:g}")
     ax.set_xlabel("env steps")
+    ax.set_xlim(left=0)
     ax.set_ylabel("success rate (final step)" if key == "success_rate" else "evaluation reward (apples minus bombs)")
     if key == "success_rate":
         ax.set_ylim(-0.02, 1.02)
