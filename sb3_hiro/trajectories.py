@@ -191,7 +191,8 @@ def draw_episode(ax: Any, model: HIRO, env: gym.Env, seed: int, title: str) -> b
     ax.scatter([path[0, 0]], [path[0, 1]], marker="o", s=40, color="black", zorder=4, label="start")
     info = result["info"]
     if "objects" in result:
-        ax.set_title(f"{title}: {info['apples']} apples, {info['bombs']} bombs", fontsize=9)
+        apples, bombs = info["apples"], info["bombs"]
+        ax.set_title(f"{title}: {apples} apple{'s' * (apples != 1)}, {bombs} bomb{'s' * (bombs != 1)}", fontsize=9)
         return None
     target = result["target"]
     ax.scatter([target[0]], [target[1]], marker="*", s=180, color="tab:green", zorder=4, label="target")

@@ -84,7 +84,7 @@ def test_trajectory_figure_of_gather_marks_the_objects_the_episode_collected() -
     assert result["blocks"] == [] and len(result["positions"]) >= 2
     fig, ax = plt.subplots()
     assert draw_episode(ax, model, env, 3, "AntGather-v0") is None  # no target: no success to report
-    assert ax.get_title().startswith("AntGather-v0: ") and "apples" in ax.get_title()
+    assert ax.get_title().startswith("AntGather-v0: ") and "apple" in ax.get_title() and "bomb" in ax.get_title()
     plt.close(fig)
     env.close()
 
