@@ -80,24 +80,27 @@ def _rows(path: Path) -> list[dict[str, str]]:
         return [{key: value for key, value in row.items() if key != "wall_s"} for row in csv.DictReader(f)]
 
 
-def _learning(*argv: str, cwd: Path) -> subprocess.Popen:
-    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "RAY_DEDUP_LOGS": "0"}
+def _learning(*argv: str, cwd: Path, env: dict[str, str] | None = None) -> subprocess.Popen:
+    env = {**(env or os.environ), "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), "RAY_DEDUP_LOGS": "0"}
     return subprocess.Popen(
         [sys.executable, str(LEARNING), *argv], cwd=cwd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
     )
 
 
 def _cluster_page_commands() -> dict[str, str]:
-    """docs/cluster.md's commands: the head's start, the table's command and the stop (the install step and the
-    join of another node are not run: CI's install has the extra, and a second node needs a second machine)."""
+    """docs/cluster.md's commands: the token, the head's start, the table's command and the stop (the install
+    step and the join of another node are not run: CI's install has the extra, and a second node needs a second
+    machine)."""
     commands = []
     for block in re.findall(r"```bash\n(.*?)```", (ROOT / "docs" / "cluster.md").read_text(), flags=re.S):
         commands += [line.strip() for line in block.replace("\\\n", " ").splitlines() if line.strip()]
+    token = next(c for c in commands if c.startswith("ray get-auth-token"))
     head = next(c for c in commands if c.startswith("ray start --head"))
     table = next(c for c in commands if "benchmarks/learning.py" in c and "--ray" in c)
     stop = next(c for c in commands if c.startswith("ray stop"))
-    assert {c for c in commands if c.startswith(("pip install", "ray start --address"))} | {head, table, stop} == set(commands)
-    return {"head": head, "table": table, "stop": stop}
+    page = {"token": token, "head": head, "table": table, "stop": stop}
+    assert {c for c in commands if c.startswith(("pip install", "ray start --address"))} | set(page.values()) == set(commands)
+    return page
 
 
 def _tiny_table(command: str, storage: Path) -> list[str]:
@@ -121,14 +124,20 @@ def test_a_ray_cluster_gives_the_process_pools_files_and_restarts_a_killed_run(t
     """
     pytest.importorskip("ray")
     page = _cluster_page_commands()
-    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
+    # a home of the test's own, where the page's token command writes the cluster's token (~/.ray/auth_token)
+    home = tmp_path / "home"
+    home.mkdir()
+    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0", "HOME": str(home)}
+    token = subprocess.run(shlex.split(page["token"]), env=env, capture_output=True, text=True, timeout=120)
+    if token.returncode != 0:  # a Ray release without token authentication has no such command, and needs none
+        assert "No such command" in token.stderr, token.stderr
     port = _free_port()
     head = page["head"].replace("--port 6379", f"--port {port}") + " --num-cpus 2 --include-dashboard false"
     subprocess.run(shlex.split(head), check=True, env=env, capture_output=True, timeout=240)
     address = f"127.0.0.1:{port}"
     try:
         # the page's command, as written but for its sizes
-        table = _learning(*_tiny_table(page["table"], tmp_path / "mnt"), cwd=tmp_path)
+        table = _learning(*_tiny_table(page["table"], tmp_path / "mnt"), cwd=tmp_path, env=env)
         table_log = table.communicate(timeout=600)[0]
         assert table.returncode == 0, table_log
         assert (tmp_path / "results" / "antpush_3m" / "summary.csv").exists(), table_log
@@ -139,12 +148,11 @@ def test_a_ray_cluster_gives_the_process_pools_files_and_restarts_a_killed_run(t
 
         # the same table in the process pool and on Ray
         short = [*TINY, "--steps", "200", "--eval-freq", "100", "--best-episodes", "1"]
-        pool = _learning(*short, "--out", str(tmp_path / "pool"), cwd=tmp_path)
+        pool = _learning(*short, "--out", str(tmp_path / "pool"), cwd=tmp_path, env=env)
         pool_log = pool.communicate(timeout=600)[0]
         assert pool.returncode == 0, pool_log
-        cluster = _learning(
-            *short, "--ray", address, "--storage", str(tmp_path / "shared"), "--out", str(tmp_path / "ray"), cwd=tmp_path
-        )
+        on_ray = ["--ray", address, "--storage", str(tmp_path / "shared"), "--out", str(tmp_path / "ray")]
+        cluster = _learning(*short, *on_ray, cwd=tmp_path, env=env)
         cluster_log = cluster.communicate(timeout=600)[0]
         assert cluster.returncode == 0, cluster_log
         for name in ("runs/hiro_seed0.csv", "runs/hiro_seed1.csv", "best/hiro_seed0.csv", "best/hiro_seed1.csv"):
@@ -155,7 +163,7 @@ def test_a_ray_cluster_gives_the_process_pools_files_and_restarts_a_killed_run(t
         steps, freq = 1500, 100
         out = tmp_path / "killed"
         long = [*TINY, "--seeds", "0", "--steps", str(steps), "--eval-freq", str(freq), "--best-episodes", "0"]
-        driver = _learning(*long, "--checkpoint", "--ray", address, "--out", str(out), cwd=tmp_path)
+        driver = _learning(*long, "--checkpoint", "--ray", address, "--out", str(out), cwd=tmp_path, env=env)
         marker, first_checkpoint = out / "ray" / "hiro_seed0.json", out / "checkpoints" / "hiro_seed0_step200.zip"
         deadline = time.time() + 300
         while not (first_checkpoint.exists() and marker.exists()) and time.time() < deadline and driver.poll() is None:

@@ -36,6 +36,7 @@ NOT_RUN = {
     "postgresql://": "needs a PostgreSQL server",
     # `ray stop` ends every Ray cluster of the machine: one test runs them all, one cluster at a time
     "ray start": "run by tests/test_cluster.py, on a cluster of its own",
+    "ray get-auth-token": "run by tests/test_cluster.py, for its cluster",
     "ray stop": "run by tests/test_cluster.py, on a cluster of its own",
     "--ray": "run by tests/test_cluster.py, on a cluster of its own",
 }
