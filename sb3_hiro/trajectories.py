@@ -51,7 +51,10 @@ def rollout(model: HIRO, env: gym.Env, seed: int) -> dict[str, Any]:
     kind = _task_kind(env)
     obs, _ = env.reset(seed=seed)
     objects = (env.unwrapped.objects.copy(), env.unwrapped.kinds.copy()) if kind == "gather" else None
-    target = {"maze": lambda: env.unwrapped.target, "robotics": lambda: obs["desired_goal"]}.get(kind, lambda: None)()
+    if kind == "maze":
+        target = env.unwrapped.target
+    else:  # Gymnasium-Robotics: the episode's goal, drawn at reset; Gather has none
+        target = obs["desired_goal"] if kind == "robotics" else None
     positions, subgoals = [_position(obs)], []
     state, start, done, info = None, True, False, {}
     while not done:
