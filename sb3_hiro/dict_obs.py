@@ -209,6 +209,19 @@ def env_dict_goal_spec(venv: Any) -> dict[str, Any] | None:
     return None
 
 
+def step_success(info: Mapping[str, Any]) -> bool | None:
+    """
+    The success a step's ``info`` reports: ``is_success`` (SB3's key, this package's mazes), else
+    Gymnasium-Robotics' ``success``; None where the env reports neither (Gather, scored by its reward).
+
+    :param info: a step's info
+    """
+    for key in ("is_success", "success"):
+        if key in info:
+            return bool(info[key])
+    return None
+
+
 class SuccessInfo(gym.Wrapper):
     """
     Reports Gymnasium-Robotics' ``info["success"]`` as ``info["is_success"]``, the key SB3's
@@ -219,6 +232,6 @@ class SuccessInfo(gym.Wrapper):
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
-        if "success" in info and "is_success" not in info:
-            info = {**info, "is_success": bool(info["success"])}
+        if "is_success" not in info and (success := step_success(info)) is not None:
+            info = {**info, "is_success": success}
         return obs, float(reward), terminated, truncated, info

@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from sb3_hiro.dict_obs import step_success
+
 
 def make_env(env_id: str, evaluation: bool = False, env_kwargs: dict[str, Any] | None = None) -> Any:
     """
@@ -73,10 +75,11 @@ def evaluate(
             action, state = model.predict(obs, state=state, episode_start=np.array([start]), deterministic=True)
             obs, reward, terminated, truncated, info = env.step(action)
             total += float(reward)
-            reached = reached or bool(info.get("is_success", False))
+            reached = reached or bool(step_success(info))
             start, done = False, terminated or truncated
-        scored_by_success = scored_by_success or "is_success" in info
-        successes.append(float(info.get("is_success", 0.0)))
+        final = step_success(info)
+        scored_by_success = scored_by_success or final is not None
+        successes.append(float(bool(final)))
         any_successes.append(float(reached))
         if "distance" not in info and isinstance(obs, dict) and "achieved_goal" in obs:  # a goal-conditioned Dict env
             info = {**info, "distance": float(np.linalg.norm(obs["achieved_goal"] - obs["desired_goal"]))}

@@ -15,8 +15,15 @@ from typing import TYPE_CHECKING, Any
 import gymnasium as gym
 import numpy as np
 
+from sb3_hiro.dict_obs import step_success
+
 if TYPE_CHECKING:
     from sb3_hiro.hiro import HIRO
+
+
+def _env_name(env: gym.Env) -> str:
+    """The env's ID, or its class name where it has no spec."""
+    return env.spec.id if env.spec is not None else type(env.unwrapped).__name__
 
 
 def _task_kind(env: gym.Env) -> str:
@@ -30,9 +37,8 @@ def _task_kind(env: gym.Env) -> str:
         return "maze"
     if hasattr(getattr(unwrapped, "maze", None), "maze_map"):
         return "robotics"
-    spec = env.spec.id if env.spec is not None else type(unwrapped).__name__
     raise ValueError(
-        f"env {spec!r}: a trajectory figure draws this package's maze tasks (AntMaze, AntPush, AntFall and their "
+        f"env {_env_name(env)!r}: a trajectory figure draws this package's maze tasks (AntMaze, AntPush, AntFall and their "
         "Point versions), Gather and Gymnasium-Robotics' mazes; this env is none of them"
     )
 
@@ -150,7 +156,9 @@ def draw_episode(ax: Any, model: HIRO, env: gym.Env, seed: int, title: str) -> b
     Draw the task, one deterministic episode's path, its subgoals and the start; a maze's target, or
     Gather's apples (green) and bombs (black), filled where the episode collected them.
 
-    :return: the episode's success (``is_success`` at its final step); None on a task without a target
+    :return: the episode's success at its final step (``is_success``, Gymnasium-Robotics' ``success``: read by
+        :func:`~sb3_hiro.dict_obs.step_success`, so a bare ``gym.make`` env is drawn right too); None on a task
+        without a target
         (Gather: its title gives the apples and bombs collected)
     """
     result = rollout(model, env, seed)
@@ -199,6 +207,8 @@ def draw_episode(ax: Any, model: HIRO, env: gym.Env, seed: int, title: str) -> b
         return None
     target = result["target"]
     ax.scatter([target[0]], [target[1]], marker="*", s=180, color="tab:green", zorder=4, label="target")
-    success = bool(info.get("is_success", False))
+    success = step_success(info)
+    if success is None:
+        raise ValueError(f"env {_env_name(env)!r}: its final step's info reports no success (is_success or success)")
     ax.set_title(f"{title}: {'success' if success else 'no success'}", fontsize=9)
     return success

@@ -117,6 +117,59 @@ def test_trajectory_figure_of_a_gymnasium_robotics_maze() -> None:
     env.close()
 
 
+@pytest.mark.parametrize("success", [True, False])
+def test_trajectory_figure_reads_the_success_of_a_bare_gymnasium_robotics_env(success: bool) -> None:
+    pytest.importorskip("gymnasium_robotics")
+    import gymnasium as gym
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sb3_hiro import HIRO
+    from sb3_hiro.cli import import_gym_packages
+    from sb3_hiro.trajectories import draw_episode
+
+    class Reports(gym.Wrapper):  # Gymnasium-Robotics' own key, no SuccessInfo
+        def step(self, action):
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            assert "is_success" not in info
+            return obs, reward, terminated, truncated, {**info, "success": success}
+
+    import_gym_packages(["gymnasium_robotics"])
+    env = Reports(gym.make("PointMaze_UMaze-v3", max_episode_steps=20))
+    model = HIRO("MultiInputPolicy", env, buffer_size=100, high_buffer_size=10, seed=0)
+    fig, ax = plt.subplots()
+    assert draw_episode(ax, model, env, 5, "bare") is success
+    assert ax.get_title() == f"bare: {'success' if success else 'no success'}"
+    plt.close(fig)
+    env.close()
+
+
+def test_trajectory_figure_of_an_env_without_success_is_refused() -> None:
+    import gymnasium as gym
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sb3_hiro import HIRO
+    from sb3_hiro.trajectories import draw_episode
+
+    class Silent(gym.Wrapper):
+        def step(self, action):
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            return obs, reward, terminated, truncated, {key: value for key, value in info.items() if key != "is_success"}
+
+    env = Silent(gym.make("PointMaze-v0", max_episode_steps=20))
+    model = HIRO("MlpPolicy", env, buffer_size=100, high_buffer_size=10, seed=0)
+    fig, ax = plt.subplots()
+    with pytest.raises(ValueError, match=r"'PointMaze-v0'.*no success"):
+        draw_episode(ax, model, env, 5, "silent")
+    plt.close(fig)
+    env.close()
+
+
 @pytest.mark.parametrize(("env_id", "packages"), [("AntGather-v0", []), ("PointMaze_UMaze-v3", ["gymnasium_robotics"])])
 def test_plot_trajectories_draws_gather_and_robotics_mazes(env_id: str, packages: list[str], tmp_path: Path) -> None:
     from sb3_hiro import HIRO

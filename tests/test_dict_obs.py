@@ -13,7 +13,7 @@ from stable_baselines3.common.evaluation import evaluate_policy
 from tiny_env import TinyGoalEnv, TinyPointEnv
 
 from sb3_hiro import HIRO
-from sb3_hiro.dict_obs import DictLayout, SuccessInfo, dict_goal_spec
+from sb3_hiro.dict_obs import DictLayout, SuccessInfo, dict_goal_spec, step_success
 
 SMALL = dict(policy_kwargs=dict(net_arch=[32, 32]), learning_starts=50, buffer_size=2000, high_buffer_size=500, c=5)
 SPEC = {"goal_half_range": 3.0, "zeroed": {"observation": (0, 1)}}
@@ -94,6 +94,14 @@ def test_eval_callback_reports_the_envs_success() -> None:
     callback = EvalCallback(make_vec_env(TinyGoalEnv, n_envs=1, wrapper_class=SuccessInfo), eval_freq=100, n_eval_episodes=2)
     model.learn(200, callback=callback)
     assert len(callback._is_success_buffer) == 2  # the last evaluation's episodes, from info["is_success"]
+
+
+@pytest.mark.parametrize(
+    ("info", "success"),
+    [({"is_success": True}, True), ({"success": 1.0}, True), ({"is_success": False, "success": True}, False), ({}, None)],
+)
+def test_step_success_reads_sb3s_key_then_gymnasium_robotics(info: dict, success: bool | None) -> None:
+    assert step_success(info) is success
 
 
 def test_a_string_env_id_gets_its_success_reported() -> None:
