@@ -156,10 +156,10 @@ def draw_episode(ax: Any, model: HIRO, env: gym.Env, seed: int, title: str) -> b
     Draw the task, one deterministic episode's path, its subgoals and the start; a maze's target, or
     Gather's apples (green) and bombs (black), filled where the episode collected them.
 
-    :return: the episode's success at its final step (``is_success``, Gymnasium-Robotics' ``success``: read by
-        :func:`~sb3_hiro.dict_obs.step_success`, so a bare ``gym.make`` env is drawn right too); None on a task
-        without a target
-        (Gather: its title gives the apples and bombs collected)
+    :return: the episode's success at its final step, read by :func:`~sb3_hiro.dict_obs.step_success`
+        (``is_success``, else Gymnasium-Robotics' ``success``: a bare ``gym.make`` env is drawn right too);
+        None on a task without a target (Gather: its title gives the apples and bombs collected)
+    :raises ValueError: on a task with a target whose env reports neither key
     """
     result = rollout(model, env, seed)
     draw_layout(ax, env)
