@@ -68,6 +68,69 @@ class HIROReplayBuffer(ReplayBuffer):
         )
 
 
+class CompactBuffer:
+    """
+    A replay buffer as it is pickled by ``HIRO.save_replay_buffer``: without the rows it has never filled.
+
+    An SB3 buffer allocates its full capacity up front, so a buffer saved early in training would write
+    mostly zeros (a few GB for the default capacities on the Ant tasks). This wrapper pickles each storage
+    array (a direct attribute whose first dim is ``buffer_size``, or a value of a dict attribute, as the
+    observations of a ``DictReplayBuffer``) cut at the filled size when every byte past it is zero, and
+    unpickles to the buffer itself, each array zero-padded back to its full shape. It is lossless: an array
+    whose unfilled tail holds data (e.g. after ``reset()``) is pickled whole.
+
+    :param buffer: the replay buffer to pickle
+    """
+
+    def __init__(self, buffer: ReplayBuffer):
+        self.buffer = buffer
+
+    def __reduce__(self) -> tuple[Callable[..., ReplayBuffer], tuple[Any, ...]]:
+        buffer = self.buffer
+        getstate = getattr(buffer, "__getstate__", None)  # Python >= 3.11 gives every object one
+        state = dict(getstate() if getstate is not None else buffer.__dict__)
+        filled = buffer.buffer_size if buffer.full else buffer.pos
+        full_shapes: dict[tuple[str, ...], tuple[int, ...]] = {}
+
+        def cut(key: tuple[str, ...], value: Any) -> Any:
+            if not (
+                isinstance(value, np.ndarray)
+                and value.dtype.kind in "biufc"
+                and value.ndim > 0
+                and value.shape[0] == buffer.buffer_size > filled
+                and value.flags.c_contiguous
+                and not value[filled:].view(np.uint8).any()
+            ):
+                return value
+            full_shapes[key] = value.shape
+            return value[:filled]
+
+        for name, value in list(state.items()):
+            if isinstance(value, dict):
+                state[name] = {k: cut((name, k), v) for k, v in value.items()}
+            else:
+                state[name] = cut((name,), value)
+        return _uncompacted, (type(buffer), state, full_shapes)
+
+
+def _uncompacted(cls: type, state: dict[str, Any], full_shapes: dict[tuple[str, ...], tuple[int, ...]]) -> Any:
+    """The buffer that :class:`CompactBuffer` pickled, its cut arrays zero-padded back to their full shapes."""
+    for key, shape in full_shapes.items():
+        holder = state
+        for name in key[:-1]:
+            holder = holder[name]
+        cut = holder[key[-1]]
+        padded = np.zeros(shape, dtype=cut.dtype)
+        padded[: len(cut)] = cut
+        holder[key[-1]] = padded
+    buffer = cls.__new__(cls)
+    if hasattr(buffer, "__setstate__"):
+        buffer.__setstate__(state)
+    else:
+        buffer.__dict__.update(state)
+    return buffer
+
+
 def _check_correction(correction: str | None, correction_dtype: str) -> None:
     if correction not in CORRECTIONS:
         raise ValueError(f"Unknown correction={correction!r}; allowed values are {list(CORRECTIONS)}")

@@ -31,7 +31,7 @@ from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.td3.policies import TD3Policy
 
 from sb3_hiro import arguments, variants
-from sb3_hiro.buffers import HierarchicalReplayBuffer
+from sb3_hiro.buffers import CompactBuffer, HierarchicalReplayBuffer
 from sb3_hiro.dict_obs import SuccessInfo
 from sb3_hiro.goals import GoalSpec, goal_transition
 from sb3_hiro.high_level import (
@@ -863,11 +863,12 @@ class HIRO(OffPolicyAlgorithm):
 
     def save_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
         """
-        Save both replay buffers (low-level transitions and high-level windows) in one pickle file.
+        Save both replay buffers (low-level transitions, high-level windows) in one pickle, unfilled rows left out.
 
         :param path: file to write (created with its folders if needed)
         """
-        save_to_pkl(path, {"low": self.replay_buffer, "high": self.high_replay_buffer}, self.verbose)
+        low, high = CompactBuffer(self.replay_buffer), CompactBuffer(self.high_replay_buffer)
+        save_to_pkl(path, {"low": low, "high": high}, self.verbose)
 
     def load_replay_buffer(self, path: str | pathlib.Path | io.BufferedIOBase, truncate_last_traj: bool = True) -> None:
         """

@@ -1,8 +1,11 @@
+import pickle
+
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
+from stable_baselines3.common.buffers import DictReplayBuffer
 from stable_baselines3.common.callbacks import CheckpointCallback
 from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
@@ -12,6 +15,7 @@ from stable_baselines3.td3.policies import TD3Policy
 from tiny_env import TinyPointEnv
 
 from sb3_hiro import HIRO
+from sb3_hiro.buffers import CompactBuffer
 from sb3_hiro.td3_learner import td3_update
 
 SMALL = dict(policy_kwargs=dict(net_arch=[32, 32]), learning_starts=50, buffer_size=2000, high_buffer_size=500)
@@ -186,6 +190,73 @@ def test_save_load_round_trip_with_replay_buffers(tmp_path):
     # training resumes from the loaded state
     loaded.learn(100, reset_num_timesteps=False)
     assert loaded.num_timesteps >= 300
+
+
+def _arrays(buffer) -> dict:
+    """A buffer's array attributes, those of its dict attributes (``DictReplayBuffer``'s observations) included."""
+    found = {}
+    for name, value in vars(buffer).items():
+        items = value.items() if isinstance(value, dict) else [(None, value)]
+        found.update({(name, key): v for key, v in items if isinstance(v, np.ndarray)})
+    return found
+
+
+def _assert_same_arrays(a, b) -> None:
+    arrays_a, arrays_b = _arrays(a), _arrays(b)
+    assert arrays_a.keys() == arrays_b.keys()
+    for key, value in arrays_a.items():
+        assert value.shape == arrays_b[key].shape and value.dtype == arrays_b[key].dtype, key
+        np.testing.assert_array_equal(value, arrays_b[key], err_msg=str(key))
+
+
+def test_saved_replay_buffers_leave_out_their_unfilled_rows(tmp_path):
+    """A part-filled buffer is written without its unfilled rows and loads back to the same full-capacity arrays; the
+    saving model's buffers are left as they were."""
+    model = make_model(n_envs=2)
+    model.learn(200)
+    model.save_replay_buffer(tmp_path / "buffers.pkl")
+    whole = pickle.dumps({"low": model.replay_buffer, "high": model.high_replay_buffer})
+    assert (tmp_path / "buffers.pkl").stat().st_size < len(whole) / 4
+    assert model.replay_buffer.observations.shape[0] == SMALL["buffer_size"] // 2  # per env
+    assert model.high_replay_buffer.window_actions.shape[0] == SMALL["high_buffer_size"]
+    loaded = make_model(n_envs=2)
+    loaded.load_replay_buffer(tmp_path / "buffers.pkl")
+    for name in ("replay_buffer", "high_replay_buffer"):
+        saved, back = getattr(model, name), getattr(loaded, name)
+        assert (back.pos, back.full) == (saved.pos, saved.full)
+        _assert_same_arrays(saved, back)
+    # the filled rows are sampled from as before, the rest filled on
+    loaded.learn(600, reset_num_timesteps=False)
+    assert loaded.high_replay_buffer.size() > model.high_replay_buffer.size()
+
+
+def test_a_buffer_whose_unfilled_rows_hold_data_is_saved_whole(tmp_path):
+    """After ``reset()`` the rows past ``pos`` still hold old transitions: the file keeps them, nothing is lost."""
+    model = make_model()
+    model.learn(200)
+    model.replay_buffer.reset()
+    model.high_replay_buffer.reset()
+    model.save_replay_buffer(tmp_path / "buffers.pkl")
+    loaded = make_model()
+    loaded.load_replay_buffer(tmp_path / "buffers.pkl")
+    assert loaded.replay_buffer.pos == 0 and loaded.replay_buffer.observations[:150].any()
+    _assert_same_arrays(model.replay_buffer, loaded.replay_buffer)
+    _assert_same_arrays(model.high_replay_buffer, loaded.high_replay_buffer)
+
+
+@pytest.mark.parametrize("full", [False, True])
+def test_compact_buffer_pickles_any_sb3_buffer_back_to_itself(full):
+    """The wrapper ``save_replay_buffer`` pickles through takes SB3's own buffers too, dict observations included."""
+    space = spaces.Dict({"observation": spaces.Box(-1, 1, (3,)), "desired_goal": spaces.Box(-1, 1, (2,))})
+    buffer = DictReplayBuffer(8, space, spaces.Box(-1, 1, (2,)), device="cpu", n_envs=2)
+    rng = np.random.default_rng(0)
+    for _ in range(8 if full else 3):
+        obs = {key: rng.uniform(-1, 1, (2, *box.shape)).astype(np.float32) for key, box in space.spaces.items()}
+        buffer.add(obs, obs, rng.uniform(-1, 1, (2, 2)), rng.uniform(size=2), np.zeros(2), [{}, {}])
+    back = pickle.loads(pickle.dumps(CompactBuffer(buffer)))
+    assert type(back) is DictReplayBuffer and (back.pos, back.full) == (buffer.pos, buffer.full)
+    _assert_same_arrays(buffer, back)
+    assert back.sample(4).observations["observation"].shape == (4, 3)
 
 
 def test_load_without_env_predicts(tmp_path):
