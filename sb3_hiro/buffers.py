@@ -73,7 +73,7 @@ class CompactBuffer:
     A replay buffer as it is pickled by ``HIRO.save_replay_buffer``: without the rows it has never filled.
 
     An SB3 buffer allocates its full capacity up front, so a buffer saved early in training would write
-    mostly zeros (a few GB for the default capacities on the Ant tasks). This wrapper pickles each storage
+    mostly zeros. This wrapper pickles each storage
     array (a direct attribute whose first dim is ``buffer_size``, or a value of a dict attribute, as the
     observations of a ``DictReplayBuffer``) cut at the filled size when every byte past it is zero, and
     unpickles to the buffer itself, each array zero-padded back to its full shape. It is lossless: an array
