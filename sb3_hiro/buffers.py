@@ -73,11 +73,11 @@ class CompactBuffer:
     A replay buffer as it is pickled by ``HIRO.save_replay_buffer``: without the rows it has never filled.
 
     An SB3 buffer allocates its full capacity up front, so a buffer saved early in training would write
-    mostly zeros. This wrapper pickles each storage
-    array (a direct attribute whose first dim is ``buffer_size``, or a value of a dict attribute, as the
-    observations of a ``DictReplayBuffer``) cut at the filled size when every byte past it is zero, and
-    unpickles to the buffer itself, each array zero-padded back to its full shape. It is lossless: an array
-    whose unfilled tail holds data (e.g. after ``reset()``) is pickled whole.
+    mostly zeros. This wrapper pickles each storage array (a direct attribute whose first dim is
+    ``buffer_size``, or a value of a dict attribute, as the observations of a ``DictReplayBuffer``) cut at
+    the filled size when every byte past it is zero, and unpickles to the buffer itself, each array
+    zero-padded back to its full shape. It is lossless: an array whose unfilled tail holds data (e.g. after
+    ``reset()``) is pickled whole.
 
     :param buffer: the replay buffer to pickle
     """
