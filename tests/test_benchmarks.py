@@ -752,6 +752,33 @@ def test_training_episodes_region_share_column(training_episodes, tmp_path, monk
     assert "needs X_MIN < X_MAX" in capsys.readouterr().err
 
 
+def test_training_episodes_reads_the_position_the_target_is_measured_against(training_episodes, tmp_path, monkeypatch, capsys):
+    import gymnasium as gym
+
+    # AntFall's target is x, y, z: the ant's torso position, its first three observed coordinates
+    env = gym.make("AntFall-v0").unwrapped
+    spec = env.hiro_goal_spec
+    assert training_episodes.observed_position_dims(env, spec["goal_indices"], 3) == (0, 1, 2)
+    # x, y, z: an episode 3 above its target is 3 away, though at its x, y
+    w = np.zeros((1, 2, 7))
+    w[0, :, 4:] = (0.0, 0.0, 4.5)
+    nxt = np.zeros((1, 7))
+    nxt[0, :3], nxt[0, 4:] = (0.0, 0.0, 1.5), (0.0, 0.0, 4.5)
+    paths = training_episodes.episode_states(w, np.full(1, 2), nxt, np.array([True]), 3)
+    assert training_episodes.episode_outcomes(paths, (0, 1, 2), (4, 5, 6), 2.5) == [(0, pytest.approx(3.0), False, False)]
+    # the point's height is not in its observation: PointFall is refused, naming the env
+    buffer = tmp_path / "buffer.pkl"
+    buffer.write_bytes(b"")
+    monkeypatch.setattr(sys, "argv", ["training_episodes.py", "--env", "PointFall-v0", "--buffer", str(buffer)])
+    with pytest.raises(SystemExit):
+        training_episodes.main()
+    assert "--env PointFall-v0: the agent's position (3 dims" in capsys.readouterr().err
+    monkeypatch.setattr(sys, "argv", ["training_episodes.py", "--env", "AntGather-v0", "--buffer", str(buffer)])
+    with pytest.raises(SystemExit):
+        training_episodes.main()
+    assert "--env AntGather-v0: only the sb3_hiro_envs navigation tasks" in capsys.readouterr().err
+
+
 def test_training_episodes_of_a_buffer_without_a_finished_episode(training_episodes, tmp_path, monkeypatch, capsys):
     _, buffer = _point_buffer(tmp_path, 100)
     out = tmp_path / "episodes.csv"

@@ -5,9 +5,10 @@ Set beside the deterministic evaluations it tells two failures apart: a task tha
 exploration noise) solves in some episodes while the learned policy never does, and one that no episode solves.
 The high-level buffer keeps each c-step window's states (the last ``high_buffer_size`` windows) and the state
 after it; an episode starts where the time dim of a window's first state is 0. Per block of ``--block`` env
-steps this prints the episodes' final-step success (the x, y distance from the episode's own target, read
-from the observation's target dims, below the task's success distance: the paper's success, as the env's
-``info["is_success"]`` at the last step), their any-step success and their mean final distance.
+steps this prints the episodes' final-step success (the distance from the episode's own target, read from the
+observation's target dims, below the task's success distance: the paper's success, as the env's
+``info["is_success"]`` at the last step; x, y on Maze and Push, x, y, z on Fall), their any-step success and their
+mean final distance.
 
 Usage::
 
@@ -16,11 +17,13 @@ Usage::
         --out results/pointpush_1m/training_episodes_seed0.csv
 
 ``--last-step`` (the checkpoint's step) dates the blocks of a buffer that has wrapped round; a buffer that has not
-starts at step 0. Only envs whose target is x, y (the Maze and Push tasks) are supported.
+starts at step 0. The sb3_hiro_envs navigation tasks whose agent's position is observed are supported: every Maze and
+Push task, and AntFall (the point's height is not in its observation, so PointFall is not).
 
 ``--region X_MIN X_MAX Y_MIN Y_MAX`` adds the share of each block's episodes whose path enters that x, y box
 (``region_share``), e.g. on PointPush-v0 the side of the block from which it can be pushed out of the way
-(``--region -6 -2 2 6``), which an episode pushing it straight ahead never visits.
+(``--region -6 -2 2 6``), which an episode pushing it straight ahead never visits, or on AntFall-v0 the chasm's cell
+that no block can fill (``--region -4 4 12 20``), which the ant enters only by falling in.
 """
 
 from __future__ import annotations
@@ -69,14 +72,32 @@ def entered_region(states: np.ndarray, xy_dims, region: tuple[float, float, floa
     return bool(((x >= x_min) & (x <= x_max) & (y >= y_min) & (y <= y_max)).any())
 
 
+def observed_position_dims(env, goal_dims, n_dims: int) -> tuple[int, ...] | None:
+    """The observation's dims that hold the agent's position (x, y, or x, y, z as its target), or None.
+
+    They are the first ``n_dims`` goal dims where those equal the agent's position after a reset (the ant's x, y, z
+    and the point's x, y are its first observed coordinates; the point's height is not observed).
+
+    :param env: the unwrapped sb3_hiro_envs env.
+    :param goal_dims: indices of the high level's goal dims in the observation.
+    :param n_dims: how many position dims the target has.
+    """
+    dims = tuple(int(i) for i in goal_dims[:n_dims])
+    if len(dims) < n_dims:
+        return None
+    obs, _ = env.reset(seed=0)
+    position = np.asarray(env.agent.position(env.data)[:n_dims])
+    return dims if np.allclose(obs[list(dims)], position) else None
+
+
 def episode_outcomes(
     paths: list[tuple[int, np.ndarray]], goal_dims, target_dims, radius: float
 ) -> list[tuple[int, float, bool, bool]]:
     """Per episode: its first window's index, final distance to its own target, final-step and any-step success.
 
     :param paths: the episodes as :func:`episode_states` gives them.
-    :param goal_dims: indices of the agent's x, y.
-    :param target_dims: indices of the target's x, y.
+    :param goal_dims: indices of the agent's position (x, y, or x, y, z), as many as ``target_dims``.
+    :param target_dims: indices of the target.
     :param radius: success distance.
     """
     outcomes = []
@@ -109,9 +130,14 @@ def main() -> None:
         parser.error(f"--buffer {args.buffer}: no such file")
     env = gym.make(args.env).unwrapped
     spec, task = getattr(env, "hiro_goal_spec", None), getattr(env, "task", None)
-    if spec is None or task is None or getattr(task, "target_dim", 2) != 2:
-        parser.error(f"--env {args.env}: only the sb3_hiro_envs tasks with an x, y target (Maze, Push) are supported")
+    if spec is None or task is None or not hasattr(env, "agent"):
+        parser.error(f"--env {args.env}: only the sb3_hiro_envs navigation tasks (Maze, Push, Fall) are supported")
     target_dims = spec["hidden_indices"]
+    position_dims = observed_position_dims(env, spec["goal_indices"], len(target_dims))
+    if position_dims is None:
+        parser.error(
+            f"--env {args.env}: the agent's position ({len(target_dims)} dims, as its target) is not in the observation"
+        )
     time_dim = target_dims[0] - 1  # the observation: agent state, t * 0.001, target
     buffers = load_from_pkl(args.buffer)
     if not (isinstance(buffers, dict) and "high" in buffers):
@@ -129,8 +155,8 @@ def main() -> None:
         if args.last_step is None:
             parser.error("this buffer has wrapped round: give --last-step (the step it was saved at) to date its rows")
         first_step = first_step + args.last_step - int(lengths.sum())
-    paths, xy = episode_states(windows, lengths, next_obs, ends, time_dim), spec["goal_indices"][:2]
-    outcomes = episode_outcomes(paths, xy, target_dims, task.success_distance)
+    paths, xy = episode_states(windows, lengths, next_obs, ends, time_dim), position_dims[:2]
+    outcomes = episode_outcomes(paths, position_dims, target_dims, task.success_distance)
     entered = [entered_region(states, xy, tuple(args.region)) for _, states in paths] if args.region else []
     rows = []
     steps = np.array([first_step[start] for start, *_ in outcomes], dtype=np.int64)
