@@ -122,6 +122,8 @@ def tiny(command: str) -> str:
     elif "benchmarks/dict_envs.sh" in command:
         sizes = "SEEDS=0 STEPS=300 EVAL_FREQ=300 ANT_STEPS=300 ANT_EVAL_FREQ=300 EVAL_EPISODES=1 BEST_EPISODES=1"
         command = f"{sizes} {command}"
+    elif "benchmarks/robotics_ant_defaults.sh" in command:
+        command = f"STEPS=300 EVAL_FREQ=300 EVAL_EPISODES=1 PROBE_TRIALS=1 {command}"
     elif "benchmarks/analysis/plot_trajectories.py" in command:
         command = _set(command, "--episodes", "1")
     return command
@@ -149,6 +151,8 @@ def test_tiny_shrinks_sizes_only() -> None:
     assert tiny(figure) == figure.replace("seed2_step650000", "seed0_step300")
     setup = 'python -c "import torch" 2>/dev/null || pip install torch==2.13.0; pip install -e ".[zoo]" && '
     assert tiny(setup + train + " -n 20000") == f"{train} -n 300 -params {TINY_HYPERPARAMS}"
+    study = "bash benchmarks/robotics_ant_defaults.sh results/x range2 default"
+    assert tiny(study) == f"STEPS=300 EVAL_FREQ=300 EVAL_EPISODES=1 PROBE_TRIALS=1 {study}"
     scale = 'ALGOS=hiro SEEDS="0 1 2" PARALLEL=1 bash benchmarks/point_at_scale.sh PointPush-v0 results/x'
     assert tiny(scale) == (
         "STEPS=300 SEEDS=0 EVAL_FREQ=300 EVAL_EPISODES=1 BEST_EPISODES=1 PROBE_TRIALS=1 "
