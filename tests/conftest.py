@@ -1,6 +1,9 @@
 import os
 import sys
+import tempfile
+from collections.abc import Iterator
 
+import pytest
 import torch
 
 # make the tests' helper modules (tests/tiny_env.py, tests/cpu_kind.py) importable
@@ -12,3 +15,21 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 _WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
 if _WORKERS > 1:
     torch.set_num_threads(max(1, (os.cpu_count() or 1) // _WORKERS))
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _temp_files_in_pytests_folder(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    """
+    Temporary files of the tests and of the commands they start go in pytest's own temporary folder,
+    which pytest prunes, not the system's: SB3 makes an empty ``SB3-<date>`` log folder under
+    ``tempfile.gettempdir()`` for every model built with ``verbose=0`` and no log path.
+    """
+    folder = str(tmp_path_factory.mktemp("tmp"))
+    saved_tempdir, saved_env = tempfile.tempdir, os.environ.get("TMPDIR")
+    tempfile.tempdir = os.environ["TMPDIR"] = folder
+    yield
+    tempfile.tempdir = saved_tempdir
+    if saved_env is None:
+        os.environ.pop("TMPDIR", None)
+    else:
+        os.environ["TMPDIR"] = saved_env
