@@ -15,19 +15,35 @@
 #   torso     goals x, y in +-10 and the torso's height (+-0.5) and orientation quaternion (+-1), the
 #             paper's goal without the joints (observation[0:5])
 #   reward0.1 the low level's reward x 0.1
+#   gear30    the motors' gear 30 where Gymnasium's ant.xml has 150: the release's torques (+-30), under
+#             which the ant does not flip over on its back (<OUT>/ant_gear30.xml, passed as xml_file)
 # Each setting's rows go in <OUT>/runs/hiro<_setting>_seed0.csv; <OUT>/curves.png draws them all.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT="${1:-results/robotics_ant_defaults}"
 shift || true
 SETTINGS=("$@")
-[ ${#SETTINGS[@]} -gt 0 ] || SETTINGS=(default range5 range2 c20 torso reward0.1)
+[ ${#SETTINGS[@]} -gt 0 ] || SETTINGS=(default range5 range2 c20 torso reward0.1 gear30)
 STEPS="${STEPS:-150000}"
 MOVE="${PROBE_MOVE:-1.0}"
 COMMON=(--env AntMaze_UMaze-v5 --algos hiro --gym-packages gymnasium_robotics --seeds 0 --steps "$STEPS"
   --eval-freq "${EVAL_FREQ:-25000}" --eval-episodes "${EVAL_EPISODES:-5}" --best-episodes 0 --workers 1
   --probe-trials "${PROBE_TRIALS:-50}" --checkpoint --resume --out "$OUT")
 fraction() { python -c "print(min(1.0, $MOVE / $1))"; }  # the probe's share of the x, y half-range
+gear_xml() {  # Gymnasium's ant.xml with every motor's gear set to $1, written to $2
+  python - "$1" "$2" <<'PY'
+import re, sys
+from os import path
+
+import gymnasium.envs.mujoco.ant_v5 as ant
+
+with open(path.join(path.dirname(ant.__file__), "assets", "ant.xml")) as f:
+    xml, count = re.subn(r'(<motor [^>]*gear=")[^"]*"', rf'\g<1>{sys.argv[1]}"', f.read())
+assert count == 8, f"expected 8 motors in Gymnasium's ant.xml, found {count}"
+with open(sys.argv[2], "w") as f:
+    f.write(xml)
+PY
+}
 for setting in "${SETTINGS[@]}"; do
   case "$setting" in
     default) extra=(--probe-fraction "$(fraction 10)") ;;
@@ -40,7 +56,12 @@ for setting in "${SETTINGS[@]}"; do
       spec="{'goal_dims': {'achieved_goal': None, 'observation': (0, 1, 2, 3, 4)}, 'goal_half_range': (10, 10, 0.5, 1, 1, 1, 1)}"
       extra=(--set "goal_spec=$spec" --tag _torso --probe-fraction "$(fraction 10)") ;;
     reward0.1) extra=(--set intrinsic_reward_scale=0.1 --tag _reward0.1 --probe-fraction "$(fraction 10)") ;;
-    *) echo "unknown SETTING $setting (default range5 range2 c20 torso reward0.1)" >&2; exit 2 ;;
+    gear30)
+      mkdir -p "$OUT"
+      xml="$(cd "$OUT" && pwd)/ant_gear30.xml"
+      gear_xml 30 "$xml"
+      extra=(--env-kwargs "xml_file=$xml" --tag _gear30 --probe-fraction "$(fraction 10)") ;;
+    *) echo "unknown SETTING $setting (default range5 range2 c20 torso reward0.1 gear30)" >&2; exit 2 ;;
   esac
   python benchmarks/learning.py "${COMMON[@]}" "${extra[@]}"  # each run redraws the curves of all in OUT
 done

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import json
 import os
 import subprocess
 import sys
@@ -717,6 +718,46 @@ def test_training_episodes_reads_the_exploring_episodes_from_a_saved_buffer(trai
     assert float(rows[1].split(",")[5]) == pytest.approx(np.linalg.norm(final[:2] - final[7:9]), abs=1e-3)
 
 
+def test_upright_share_finds_the_torso_and_counts_the_states_on_the_back(tmp_path, monkeypatch, capsys):
+    script = _benchmark("analysis/upright_share")
+    assert script.up_axis_z(np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 2.0, 0], [0, 0, 0, 1.0]])).tolist() == [
+        1.0,
+        -1.0,
+        -1.0,
+        1.0,
+    ]  # upright, half turns about x and y (a quaternion of norm 2 too), a turn about z stays upright
+    assert script.torso_dims(gym.make("AntMaze-v0")) == (2, 3)  # x, y, z, then the quaternion
+    with pytest.raises(ValueError, match="not a MuJoCo env"):
+        script.torso_dims(gym.make("Pendulum-v1"))
+    # windows of 2 steps, torso height at dim 0 and quaternion at 1-4: upright, then on its back in the second block
+    windows = np.zeros((4, 2, 5))
+    windows[:, :, 0] = 0.5
+    windows[:2, :, 1] = 1.0
+    windows[2:, :, 2] = 1.0
+    windows[3, 1, :] = 9.0  # past the window's length: not counted
+    rows = script.upright_rows(windows, np.array([2, 2, 2, 1]), c=2, height_dim=0, first_step=0, block=4)
+    assert [(r["step_from"], r["windows"], r["on_back"], r["upright"], r["torso_height"]) for r in rows] == [
+        (0, 2, 0.0, 1.0, 0.5),
+        (4, 2, 1.0, 0.0, 0.5),
+    ]
+    model = HIRO("MlpPolicy", "AntMaze-v0", learning_starts=10_000, seed=0, policy_kwargs={"net_arch": [16]})
+    model.learn(200)
+    buffer, out = tmp_path / "buffer.pkl", tmp_path / "upright.csv"
+    model.save_replay_buffer(buffer)
+    argv = ["upright_share.py", "--env", "AntMaze-v0", "--buffer", str(buffer), "--block", "100", "--out", str(out)]
+    monkeypatch.setattr(sys, "argv", argv)
+    script.main()
+    assert "steps 0-100: 10 windows" in capsys.readouterr().out
+    lines = out.read_text().splitlines()
+    assert lines[0] == "step_from,step_to,windows,on_back,upright,torso_height" and len(lines) == 3
+    states = model.high_replay_buffer.window_observations[:10, :, :7].astype(np.float64)
+    assert float(lines[1].split(",")[5]) == pytest.approx(states[:, :, 2].mean(), rel=1e-4)
+    monkeypatch.setattr(sys, "argv", [*argv[:2], "Pendulum-v1", *argv[3:]])
+    with pytest.raises(SystemExit):
+        script.main()
+    assert "not a MuJoCo env" in capsys.readouterr().err
+
+
 def test_training_episodes_outcomes_use_each_episodes_own_target(training_episodes):
     # obs: x, y, t, target x, y; two episodes of 2 windows of 2 steps; the first ends at its target, the second
     # passes its target and ends away from it
@@ -842,9 +883,9 @@ def test_the_robotics_ant_settings_script_runs_each_setting_as_named(tmp_path: P
     pytest.importorskip("gymnasium_robotics")
     sizes = {"STEPS": "300", "EVAL_FREQ": "300", "EVAL_EPISODES": "1", "PROBE_TRIALS": "2"}
     script = ROOT / "benchmarks" / "robotics_ant_defaults.sh"
-    settings = ["default", "range2", "c20", "torso", "reward0.1"]
+    settings = ["default", "range2", "c20", "torso", "reward0.1", "gear30"]
     subprocess.run(["bash", str(script), str(tmp_path), *settings], env={**os.environ, **sizes}, check=True)
-    names = ["hiro", "hiro_range2", "hiro_c20", "hiro_torso", "hiro_reward0.1"]
+    names = ["hiro", "hiro_range2", "hiro_c20", "hiro_torso", "hiro_reward0.1", "hiro_gear30"]
     for name in names:
         with open(tmp_path / "runs" / f"{name}_seed0.csv") as f:
             (row,) = list(csv.DictReader(f))
@@ -856,6 +897,16 @@ def test_the_robotics_ant_settings_script_runs_each_setting_as_named(tmp_path: P
     assert models["hiro_c20"].c == 20
     assert models["hiro_torso"].resolved_goal_half_range.tolist() == [10, 10, 0.5, 1, 1, 1, 1]
     assert models["hiro_reward0.1"].intrinsic_reward_scale == 0.1
+    # gear30: the env is built from an ant.xml whose eight motors have gear 30, and the run records it
+    xml = tmp_path / "ant_gear30.xml"
+    recorded = json.loads((tmp_path / "checkpoints" / "hiro_gear30_seed0_env_kwargs.json").read_text())
+    assert recorded == {"xml_file": str(xml)}
+    from sb3_hiro.cli import import_gym_packages
+
+    import_gym_packages(["gymnasium_robotics"])
+    env = gym.make("AntMaze_UMaze-v5", **recorded)
+    assert env.unwrapped.ant_env.model.actuator_gear[:, 0].tolist() == [30.0] * 8
+    assert not (tmp_path / "checkpoints" / "hiro_seed0_env_kwargs.json").read_text().strip("{}")
     bad = subprocess.run(["bash", str(script), str(tmp_path), "range7"], capture_output=True, text=True)
     assert bad.returncode == 2 and "unknown SETTING range7" in bad.stderr
 

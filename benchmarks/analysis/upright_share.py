@@ -1,0 +1,174 @@
+"""
+How often an ant lies on its back in a HIRO run's training data, read from its saved replay buffers.
+
+An ant on its back cannot walk, so the low level cannot reach a subgoal from there, whatever it learns; an ant
+that flips over often puts few states in the buffer from which a subgoal can be reached. The high-level buffer
+keeps each c-step window's states (the last ``high_buffer_size`` windows). Per block of ``--block`` env steps
+this prints the share of those states in which the torso's up axis points below the horizon (``on_back``: its z
+component, from the torso's orientation quaternion, below 0), the share within 60 degrees of upright
+(``upright``: above 0.5) and the mean torso height.
+
+Usage::
+
+    python benchmarks/analysis/upright_share.py --env AntMaze_UMaze-v5 --gym-packages gymnasium_robotics \
+        --buffer results/robotics_ant_defaults/checkpoints/hiro_seed0_replay_buffer.pkl \
+        --out results/robotics_ant_defaults/upright_seed0.csv
+
+The torso's height and quaternion are found in the observation (flattened as HIRO flattens a Dict one) by
+matching them to the MuJoCo state after a reset: ``qpos[2:7]`` of the agent's free joint, on this package's
+ants and on Gymnasium-Robotics' AntMaze alike. ``--env-kwargs`` takes the run's env arguments (e.g. its
+``xml_file``). ``--last-step`` (the checkpoint's step) dates the blocks of a buffer that has wrapped round; a
+buffer that has not starts at step 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import csv
+import os
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.save_util import load_from_pkl
+
+import sb3_hiro  # noqa: F401  (registers the envs)
+from sb3_hiro.cli import check_env_id
+from sb3_hiro.dict_obs import DictLayout
+
+FIELDS = ["step_from", "step_to", "windows", "on_back", "upright", "torso_height"]
+
+
+def mujoco_data(env: gym.Env):
+    """The MuJoCo ``data`` of the env's agent: Gymnasium-Robotics' ``ant_env``, else the env's own."""
+    unwrapped = env.unwrapped
+    inner = getattr(unwrapped, "ant_env", unwrapped)
+    data = getattr(inner, "data", None)
+    if data is None:
+        raise ValueError(f"{env.spec.id if env.spec else env}: not a MuJoCo env (no data to read the torso from)")
+    return data
+
+
+def flat_observation(space: spaces.Space, obs) -> np.ndarray:
+    """The observation as one vector, laid out as HIRO lays it out in its buffers."""
+    if isinstance(space, spaces.Dict):
+        obs = DictLayout(space).flatten(obs)
+    return np.asarray(obs, dtype=np.float64).reshape(-1)
+
+
+def torso_dims(env: gym.Env) -> tuple[int, int]:
+    """The flat observation's index of the torso's height and of the first of its quaternion's four dims (w, x, y, z).
+
+    Found by matching the observation one step after a reset (where the state is no longer a round one) to
+    ``qpos[2]`` and ``qpos[3:7]`` (the free joint's height and orientation).
+    """
+    env.reset(seed=0)
+    obs, *_ = env.step(np.zeros(env.action_space.shape, dtype=env.action_space.dtype))
+    flat = flat_observation(env.observation_space, obs)
+    qpos = np.asarray(mujoco_data(env).qpos, dtype=np.float64)
+    height, quaternion = qpos[2], qpos[3:7]
+    for start in range(len(flat) - 3):
+        if np.allclose(flat[start : start + 4], quaternion, atol=1e-6) and start >= 1 and np.isclose(flat[start - 1], height):
+            return start - 1, start
+    raise ValueError("the torso's height and orientation quaternion (qpos[2:7]) are not in the observation")
+
+
+def up_axis_z(quaternion: np.ndarray) -> np.ndarray:
+    """The z component of the body's up axis for quaternions (w, x, y, z) along the last dim (not necessarily unit)."""
+    w, x, y, z = np.moveaxis(quaternion, -1, 0)
+    return (w**2 - x**2 - y**2 + z**2) / np.maximum(w**2 + x**2 + y**2 + z**2, 1e-12)
+
+
+def upright_rows(
+    windows: np.ndarray, lengths: np.ndarray, c: int, height_dim: int, first_step: int, block: int
+) -> list[dict[str, float]]:
+    """Per block of ``block`` env steps: the windows in it and their states' shares on the back and upright.
+
+    :param windows: ``(n, c, obs_dim)`` states of each window, oldest first.
+    :param lengths: ``(n,)`` valid steps of each window.
+    :param c: the window length (env steps per window, to date the windows).
+    :param height_dim: index of the torso's height; its quaternion follows.
+    :param first_step: the env step of the first window.
+    :param block: env steps per row.
+    """
+    valid = np.arange(windows.shape[1])[None, :] < lengths[:, None]
+    up = up_axis_z(windows[:, :, height_dim + 1 : height_dim + 5])
+    steps = first_step + c * np.arange(len(windows))
+    rows = []
+    for start in range(first_step - first_step % block, int(steps[-1]) + 1 if len(steps) else 0, block):
+        inside = (steps >= start) & (steps < start + block)
+        mask = valid[inside]
+        if not mask.any():
+            continue
+        block_up = up[inside][mask]
+        rows.append(
+            {
+                "step_from": start,
+                "step_to": start + block,
+                "windows": int(inside.sum()),
+                "on_back": float(np.mean(block_up < 0.0)),
+                "upright": float(np.mean(block_up > 0.5)),
+                "torso_height": float(windows[inside][:, :, height_dim][mask].mean()),
+            }
+        )
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--buffer", required=True, help="a replay-buffer file of HIRO.save_replay_buffer")
+    parser.add_argument("--env", required=True, help="the run's env ID")
+    parser.add_argument("--gym-packages", nargs="*", default=[], help="modules to import first (that register --env)")
+    parser.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="the run's env arguments")
+    parser.add_argument("--block", type=int, default=25_000, help="env steps per row")
+    parser.add_argument("--last-step", type=int, help="the step the buffer was saved at (for a buffer that has wrapped)")
+    parser.add_argument("--out", help="also write the rows to this CSV")
+    args = parser.parse_args()
+    if args.block <= 0:
+        parser.error(f"--block must be a positive number of steps, got {args.block}")
+    if not os.path.isfile(args.buffer):
+        parser.error(f"--buffer {args.buffer}: no such file")
+    check_env_id(parser, "--env", args.env, args.gym_packages)
+    env_kwargs = {}
+    for pair in args.env_kwargs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key.isidentifier():
+            parser.error(f"--env-kwargs expects KEY=VALUE with KEY an argument of the env, got {pair!r}")
+        try:
+            env_kwargs[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            env_kwargs[key] = value  # a bare string, such as a path
+    try:
+        env = gym.make(args.env, **env_kwargs)
+        height_dim, _ = torso_dims(env)
+    except (ValueError, gym.error.Error) as error:
+        parser.error(f"--env {args.env}: {error}")
+    env.close()
+    high = load_from_pkl(args.buffer)["high"]
+    n = high.buffer_size if high.full else high.pos
+    order = np.arange(n) if not high.full else (np.arange(n) + high.pos) % n  # oldest first
+    windows = high.window_observations[order].astype(np.float64)
+    lengths = high.window_lengths[order]
+    if windows.shape[-1] <= height_dim + 4:
+        parser.error(f"--buffer {args.buffer}: its states have {windows.shape[-1]} dims; --env {args.env}'s have more")
+    first_step = 0 if not high.full else (args.last_step or 0) - high.c * n
+    if high.full and args.last_step is None:
+        parser.error("--last-step is needed for a buffer that has wrapped round (to date its windows)")
+    rows = upright_rows(windows, lengths, high.c, height_dim, first_step, args.block)
+    for row in rows:
+        print(
+            f"steps {row['step_from']}-{row['step_to']}: {row['windows']} windows, on its back {row['on_back']:.2f}, "
+            f"upright {row['upright']:.2f}, torso height {row['torso_height']:.2f}"
+        )
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        with open(args.out, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=FIELDS)
+            writer.writeheader()
+            writer.writerows(rows)
+
+
+if __name__ == "__main__":
+    main()
