@@ -756,6 +756,16 @@ def test_upright_share_finds_the_torso_and_counts_the_states_on_the_back(tmp_pat
     with pytest.raises(SystemExit):
         script.main()
     assert "not a MuJoCo env" in capsys.readouterr().err
+    # the env alone, under uniform random actions: the release's ant stays on its feet
+    random_out = tmp_path / "random.csv"
+    monkeypatch.setattr(sys, "argv", [*argv[:3], "--random-episodes", "1", "--out", str(random_out)])
+    script.main()
+    assert "1 episodes of random actions: 0 ended on the back" in capsys.readouterr().out
+    assert random_out.read_text().splitlines() == ["episode,steps,on_back,ended_on_back", "0,500,0.0,False"]
+    monkeypatch.setattr(sys, "argv", [*argv[:3], "--random-episodes", "0"])
+    with pytest.raises(SystemExit):
+        script.main()
+    assert "--random-episodes must be a positive number of episodes, got 0" in capsys.readouterr().err
 
 
 def test_training_episodes_outcomes_use_each_episodes_own_target(training_episodes):

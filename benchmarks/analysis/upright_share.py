@@ -19,6 +19,12 @@ matching them to the MuJoCo state after a reset: ``qpos[2:7]`` of the agent's fr
 ants and on Gymnasium-Robotics' AntMaze alike. ``--env-kwargs`` takes the run's env arguments (e.g. its
 ``xml_file``). ``--last-step`` (the checkpoint's step) dates the blocks of a buffer that has wrapped round; a
 buffer that has not starts at step 0.
+
+``--random-episodes N`` in place of ``--buffer`` asks the same of the env alone: N episodes of uniform random
+actions (seeded by ``--seed``), one row each (its steps, the share of them on the back, whether it ended there)::
+
+    python benchmarks/analysis/upright_share.py --env AntMaze_UMaze-v5 --gym-packages gymnasium_robotics \
+        --random-episodes 10
 """
 
 from __future__ import annotations
@@ -39,6 +45,7 @@ from sb3_hiro.cli import check_env_id
 from sb3_hiro.dict_obs import DictLayout
 
 FIELDS = ["step_from", "step_to", "windows", "on_back", "upright", "torso_height"]
+RANDOM_FIELDS = ["episode", "steps", "on_back", "ended_on_back"]
 
 
 def mujoco_data(env: gym.Env):
@@ -116,9 +123,45 @@ def upright_rows(
     return rows
 
 
+def random_episodes(env: gym.Env, episodes: int, seed: int = 0) -> list[dict[str, float]]:
+    """Per episode of uniform random actions: its steps, the share of them with the agent on its back, whether it
+    ended there.
+
+    :param env: the env (a MuJoCo agent with a free joint).
+    :param episodes: how many episodes.
+    :param seed: the first episode's reset seed (the k-th: ``seed + k``) and the actions' seed.
+    """
+    env.action_space.seed(seed)
+    rows = []
+    for episode in range(episodes):
+        env.reset(seed=seed + episode)
+        data, on_back, done = mujoco_data(env), [], False
+        while not done:
+            *_, terminated, truncated, _ = env.step(env.action_space.sample())
+            on_back.append(float(up_axis_z(np.asarray(data.qpos[3:7], dtype=np.float64))) < 0.0)
+            done = terminated or truncated
+        rows.append(
+            {"episode": episode, "steps": len(on_back), "on_back": float(np.mean(on_back)), "ended_on_back": on_back[-1]}
+        )
+    return rows
+
+
+def write_rows(path: str | None, fields: list[str], rows: list[dict[str, float]]) -> None:
+    """The rows to the CSV at ``path`` (none: nothing)."""
+    if path:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=fields)
+            writer.writeheader()
+            writer.writerows(rows)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--buffer", required=True, help="a replay-buffer file of HIRO.save_replay_buffer")
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--buffer", help="a replay-buffer file of HIRO.save_replay_buffer")
+    source.add_argument("--random-episodes", type=int, help="episodes of uniform random actions instead of a buffer")
+    parser.add_argument("--seed", type=int, default=0, help="the random episodes' first reset seed and action seed")
     parser.add_argument("--env", required=True, help="the run's env ID")
     parser.add_argument("--gym-packages", nargs="*", default=[], help="modules to import first (that register --env)")
     parser.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="the run's env arguments")
@@ -128,7 +171,9 @@ def main() -> None:
     args = parser.parse_args()
     if args.block <= 0:
         parser.error(f"--block must be a positive number of steps, got {args.block}")
-    if not os.path.isfile(args.buffer):
+    if args.random_episodes is not None and args.random_episodes <= 0:
+        parser.error(f"--random-episodes must be a positive number of episodes, got {args.random_episodes}")
+    if args.buffer is not None and not os.path.isfile(args.buffer):
         parser.error(f"--buffer {args.buffer}: no such file")
     check_env_id(parser, "--env", args.env, args.gym_packages)
     env_kwargs = {}
@@ -145,6 +190,14 @@ def main() -> None:
         height_dim, _ = torso_dims(env)
     except (ValueError, gym.error.Error) as error:
         parser.error(f"--env {args.env}: {error}")
+    if args.random_episodes is not None:
+        rows = random_episodes(env, args.random_episodes, args.seed)
+        env.close()
+        ended = sum(bool(row["ended_on_back"]) for row in rows)
+        share = float(np.mean([row["on_back"] for row in rows]))
+        print(f"{len(rows)} episodes of random actions: {ended} ended on the back; {share:.2f} of their steps on it")
+        write_rows(args.out, RANDOM_FIELDS, rows)
+        return
     env.close()
     high = load_from_pkl(args.buffer)["high"]
     n = high.buffer_size if high.full else high.pos
@@ -162,12 +215,7 @@ def main() -> None:
             f"steps {row['step_from']}-{row['step_to']}: {row['windows']} windows, on its back {row['on_back']:.2f}, "
             f"upright {row['upright']:.2f}, torso height {row['torso_height']:.2f}"
         )
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        with open(args.out, "w", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=FIELDS)
-            writer.writeheader()
-            writer.writerows(rows)
+    write_rows(args.out, FIELDS, rows)
 
 
 if __name__ == "__main__":
