@@ -15,8 +15,8 @@
 #   torso     goals x, y in +-10 and the torso's height (+-0.5) and orientation quaternion (+-1), the
 #             paper's goal without the joints (observation[0:5])
 #   reward0.1 the low level's reward x 0.1
-#   gear30    the motors' gear 30 where Gymnasium's ant.xml has 150: the release's torques (+-30), under
-#             which the ant does not flip over on its back (<OUT>/ant_gear30.xml, passed as xml_file)
+#   gear30    the motors' gear 30 where Gymnasium's ant.xml has 150: the release's torques (+-30), at which
+#             random actions leave the ant on its feet (sb3_hiro_envs.robotics; <OUT>/ant_gear30.xml as xml_file)
 # Each setting's rows go in <OUT>/runs/hiro<_setting>_seed0.csv; <OUT>/curves.png draws them all.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -30,19 +30,8 @@ COMMON=(--env AntMaze_UMaze-v5 --algos hiro --gym-packages gymnasium_robotics --
   --eval-freq "${EVAL_FREQ:-25000}" --eval-episodes "${EVAL_EPISODES:-5}" --best-episodes 0 --workers 1
   --probe-trials "${PROBE_TRIALS:-50}" --checkpoint --resume --out "$OUT")
 fraction() { python -c "print(min(1.0, $MOVE / $1))"; }  # the probe's share of the x, y half-range
-gear_xml() {  # Gymnasium's ant.xml with every motor's gear set to $1, written to $2
-  python - "$1" "$2" <<'PY'
-import re, sys
-from os import path
-
-import gymnasium.envs.mujoco.ant_v5 as ant
-
-with open(path.join(path.dirname(ant.__file__), "assets", "ant.xml")) as f:
-    xml, count = re.subn(r'(<motor [^>]*gear=")[^"]*"', rf'\g<1>{sys.argv[1]}"', f.read())
-assert count == 8, f"expected 8 motors in Gymnasium's ant.xml, found {count}"
-with open(sys.argv[2], "w") as f:
-    f.write(xml)
-PY
+gear_xml() {  # Gymnasium's ant.xml with every motor's gear set to $1, copied to $2
+  python -c "import shutil, sys; from sb3_hiro_envs.robotics import gymnasium_ant_xml as xml; shutil.copyfile(xml(float(sys.argv[1])), sys.argv[2])" "$1" "$2"
 }
 for setting in "${SETTINGS[@]}"; do
   case "$setting" in

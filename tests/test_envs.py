@@ -524,3 +524,50 @@ def test_human_rendering_without_a_display_is_a_python_error(monkeypatch) -> Non
     if sys.platform.startswith("linux"):
         with pytest.raises(RuntimeError, match="no display"):
             gym.make("PointMaze-v0", render_mode="human")
+
+
+def test_gymnasium_ants_gear_by_wrapper_and_by_xml_file_are_the_same_ant() -> None:
+    """``ActuatorGear`` and ``gymnasium_ant_xml`` give Gymnasium-Robotics' ant the release's torques (gear 30 on
+    controls in [-1, 1]) the same way: the same model gear, the same states under the same actions."""
+    pytest.importorskip("gymnasium_robotics")
+    from sb3_hiro.cli import import_gym_packages
+    from sb3_hiro_envs.robotics import RELEASE_ANT_GEAR, ActuatorGear, gymnasium_ant_xml, mujoco_model
+
+    import_gym_packages(["gymnasium_robotics"])
+    xml = gymnasium_ant_xml()
+    assert xml == gymnasium_ant_xml(30) and open(xml).read().count('gear="30"') == 8
+    plain = gym.make("AntMaze_UMaze-v5")
+    assert mujoco_model(plain).actuator_gear[:, 0].tolist() == [150.0] * 8
+    wrapped, by_file = ActuatorGear(gym.make("AntMaze_UMaze-v5")), gym.make("AntMaze_UMaze-v5", xml_file=xml)
+    for env in (wrapped, by_file):
+        assert mujoco_model(env).actuator_gear[:, 0].tolist() == [RELEASE_ANT_GEAR] * 8
+        assert env.action_space == plain.action_space
+    actions = np.random.default_rng(0).uniform(-1, 1, (50, 8)).astype(np.float32)
+    paths = []
+    for env in (wrapped, by_file, plain):
+        obs, _ = env.reset(seed=3)
+        states = [obs["observation"]]
+        for action in actions:
+            obs, *_ = env.step(action)
+            states.append(obs["observation"])
+        paths.append(np.array(states))
+    np.testing.assert_allclose(paths[0], paths[1], atol=1e-9)
+    assert not np.allclose(paths[0], paths[2])  # gear 150 moves the ant otherwise
+    assert mujoco_model(ActuatorGear(gym.make("AntMaze_UMaze-v5"), gear=75)).actuator_gear[0, 0] == 75.0
+
+
+@pytest.mark.parametrize("gear", [0, -30, float("nan"), float("inf"), "30", True, None])
+def test_a_gear_that_is_not_a_positive_number_is_refused_by_name(gear) -> None:
+    from sb3_hiro_envs.robotics import ActuatorGear, gymnasium_ant_xml
+
+    with pytest.raises(ValueError, match=r"gear must be a positive finite number .*got"):
+        gymnasium_ant_xml(gear)
+    with pytest.raises(ValueError, match=r"gear must be a positive finite number"):
+        ActuatorGear(gym.make("AntMaze-v0"), gear=gear)
+
+
+def test_actuator_gear_on_an_env_without_actuators_is_a_clear_error() -> None:
+    from sb3_hiro_envs.robotics import ActuatorGear
+
+    with pytest.raises(ValueError, match="Pendulum-v1 is not a MuJoCo env"):
+        ActuatorGear(gym.make("Pendulum-v1"))

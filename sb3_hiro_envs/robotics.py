@@ -1,0 +1,92 @@
+"""
+Gymnasium's ant with the HIRO release's motor torques, for Gymnasium-Robotics' ``AntMaze`` envs.
+
+Gymnasium's ``ant.xml`` (the ant of Gymnasium-Robotics' AntMaze) drives each of its eight joints with
+``gear="150"`` from controls in [-1, 1]: torques up to ±150. The release's ant (:class:`sb3_hiro_envs.AntAgent`)
+has torques up to ±30. At ±150, random controls (an agent's, early in training) throw the ant onto its back,
+where it cannot walk and where Gymnasium-Robotics' maze does not end the episode; at ±30 the same controls
+leave it on its feet. Two ways to give Gymnasium's ant gear 30, the actions still in [-1, 1]:
+
+- :class:`ActuatorGear`, a wrapper that sets the gear of the made env's model (``env_wrapper`` in rl-zoo3's
+  hyperparameters; ``ActuatorGear(gym.make("AntMaze_UMaze-v5"))``);
+- :func:`gymnasium_ant_xml`, an ``ant.xml`` with that gear, for the env's own ``xml_file`` argument
+  (``gym.make("AntMaze_UMaze-v5", xml_file=gymnasium_ant_xml())``, or ``--env-kwargs`` of a script).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from os import path
+from typing import Any
+
+import gymnasium as gym
+
+from sb3_hiro_envs.core import cached_model_path
+
+#: the release's torque range (±30) as a gear on Gymnasium's controls in [-1, 1]
+RELEASE_ANT_GEAR = 30.0
+#: Gymnasium's ant.xml has eight motors
+_ANT_MOTORS = 8
+_MOTOR_GEAR = re.compile(r'(<motor [^>]*gear=")[^"]*"')
+
+
+def _check_gear(gear: Any) -> float:
+    if isinstance(gear, bool) or not isinstance(gear, (int, float)) or not math.isfinite(gear) or gear <= 0:
+        raise ValueError(f"gear must be a positive finite number (the release's ant: {RELEASE_ANT_GEAR}), got {gear!r}")
+    return float(gear)
+
+
+def gymnasium_ant_xml(gear: float = RELEASE_ANT_GEAR) -> str:
+    """
+    Path of Gymnasium's ``ant.xml`` with every motor's gear set to ``gear``, the rest as it is.
+
+    The file lives in this package's folder of generated MJCF files (named by its content, shared by the
+    processes of a run), and is written again if it is gone.
+
+    :param gear: the motors' gear (torque per unit of control)
+    :return: the file's path, for Gymnasium-Robotics' ``AntMaze`` ``xml_file`` argument
+    """
+    gear = _check_gear(gear)
+
+    def build() -> str:
+        import gymnasium.envs.mujoco.ant_v5 as ant
+
+        with open(path.join(path.dirname(ant.__file__), "assets", "ant.xml")) as file:
+            xml, motors = _MOTOR_GEAR.subn(rf'\g<1>{gear:g}"', file.read())
+        if motors != _ANT_MOTORS:
+            raise RuntimeError(f"expected {_ANT_MOTORS} motors in Gymnasium's ant.xml, found {motors}")
+        return xml
+
+    return cached_model_path(("gymnasium_ant_gear", f"{gear:g}"), build)
+
+
+def mujoco_model(env: gym.Env) -> Any:
+    """The MuJoCo model that an env's actions drive: Gymnasium-Robotics' ``ant_env`` / ``point_env``, else its own."""
+    unwrapped = env.unwrapped
+    for name in ("ant_env", "point_env"):
+        if hasattr(unwrapped, name):
+            unwrapped = getattr(unwrapped, name)
+            break
+    model = getattr(unwrapped, "model", None)
+    if model is None or not hasattr(model, "actuator_gear"):
+        raise ValueError(f"{env.spec.id if env.spec else env} is not a MuJoCo env: it has no actuators to set the gear of")
+    return model
+
+
+class ActuatorGear(gym.Wrapper):
+    """
+    Sets the gear of every actuator of the env's MuJoCo model: the torque (force) per unit of action.
+
+    On Gymnasium-Robotics' AntMaze (Gymnasium's ant, gear 150) the default, 30, gives the release's torques of
+    ±30 for the same actions in [-1, 1]. The model is changed in place when the wrapper is built, so every
+    episode of the env has the new gear; the observation and action spaces are the env's own.
+
+    :param env: a MuJoCo env (Gymnasium-Robotics' mazes: the agent's model)
+    :param gear: the actuators' gear
+    """
+
+    def __init__(self, env: gym.Env, gear: float = RELEASE_ANT_GEAR) -> None:
+        super().__init__(env)
+        self.gear = _check_gear(gear)
+        mujoco_model(env).actuator_gear[:, 0] = self.gear
