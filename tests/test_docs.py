@@ -126,6 +126,8 @@ def tiny(command: str) -> str:
         command = f"STEPS=300 EVAL_FREQ=300 EVAL_EPISODES=1 PROBE_TRIALS=1 {command}"
     elif "benchmarks/analysis/plot_trajectories.py" in command:
         command = _set(command, "--episodes", "1")
+    elif "benchmarks/analysis/upright_share.py" in command:
+        command = _set(command, "--random-episodes", "1", add=False)
     return command
 
 
@@ -153,6 +155,10 @@ def test_tiny_shrinks_sizes_only() -> None:
     assert tiny(setup + train + " -n 20000") == f"{train} -n 300 -params {TINY_HYPERPARAMS}"
     study = "bash benchmarks/robotics_ant_defaults.sh results/x range2 default"
     assert tiny(study) == f"STEPS=300 EVAL_FREQ=300 EVAL_EPISODES=1 PROBE_TRIALS=1 {study}"
+    upright = "python benchmarks/analysis/upright_share.py --env AntMaze-v0 --random-episodes 10 --out results/x/r.csv"
+    assert tiny(upright) == upright.replace("--random-episodes 10", "--random-episodes 1")
+    buffer = "python benchmarks/analysis/upright_share.py --env AntMaze-v0 --buffer results/x/b.pkl"
+    assert tiny(buffer) == buffer
     scale = 'ALGOS=hiro SEEDS="0 1 2" PARALLEL=1 bash benchmarks/point_at_scale.sh PointPush-v0 results/x'
     assert tiny(scale) == (
         "STEPS=300 SEEDS=0 EVAL_FREQ=300 EVAL_EPISODES=1 BEST_EPISODES=1 PROBE_TRIALS=1 "

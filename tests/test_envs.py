@@ -6,6 +6,7 @@ import os
 import re
 import sys
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -571,3 +572,21 @@ def test_actuator_gear_on_an_env_without_actuators_is_a_clear_error() -> None:
 
     with pytest.raises(ValueError, match="Pendulum-v1 is not a MuJoCo env"):
         ActuatorGear(gym.make("Pendulum-v1"))
+
+
+def test_actuator_gear_as_rl_zoo3s_env_wrapper() -> None:
+    """The hyperparameters' line that docs/envs.md gives builds the wrapper through rl-zoo3's own reader."""
+    pytest.importorskip("gymnasium_robotics")
+    pytest.importorskip("rl_zoo3")
+    import yaml
+    from rl_zoo3.utils import get_wrapper_class
+
+    from sb3_hiro.cli import import_gym_packages
+    from sb3_hiro_envs.robotics import mujoco_model
+
+    import_gym_packages(["gymnasium_robotics"])
+    docs = (Path(__file__).resolve().parents[1] / "docs" / "envs.md").read_text()
+    (line,) = re.findall(r"`(env_wrapper: [^`]*ActuatorGear[^`]*)`", docs)
+    wrapper = get_wrapper_class(yaml.safe_load(line))
+    env = wrapper(gym.make("AntMaze_UMaze-v5"))
+    assert mujoco_model(env).actuator_gear[:, 0].tolist() == [30.0] * 8
