@@ -1,4 +1,5 @@
 import os
+import shutil
 import sys
 import tempfile
 from collections.abc import Iterator
@@ -18,13 +19,14 @@ if _WORKERS > 1:
 
 
 @pytest.fixture(autouse=True, scope="session")
-def _temp_files_in_pytests_folder(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+def _temp_files_in_a_folder_of_the_tests() -> Iterator[None]:
     """
-    Temporary files of the tests and of the commands they start go in pytest's own temporary folder,
-    which pytest prunes, not the system's: SB3 makes an empty ``SB3-<date>`` log folder under
-    ``tempfile.gettempdir()`` for every model built with ``verbose=0`` and no log path.
+    Temporary files of the tests and of the commands they start go in a folder of their own, removed at the end,
+    not in the system's: SB3 makes an empty ``SB3-<date>`` log folder under ``tempfile.gettempdir()`` for every
+    model built with ``verbose=0`` and no log path. The folder's path stays short: Ray puts its sockets under
+    ``TMPDIR``, and a socket's path has at most 107 characters.
     """
-    folder = str(tmp_path_factory.mktemp("tmp"))
+    folder = tempfile.mkdtemp(prefix="sb3hiro-tests-")
     saved_tempdir, saved_env = tempfile.tempdir, os.environ.get("TMPDIR")
     tempfile.tempdir = os.environ["TMPDIR"] = folder
     yield
@@ -33,3 +35,4 @@ def _temp_files_in_pytests_folder(tmp_path_factory: pytest.TempPathFactory) -> I
         os.environ.pop("TMPDIR", None)
     else:
         os.environ["TMPDIR"] = saved_env
+    shutil.rmtree(folder, ignore_errors=True)
