@@ -1,3 +1,4 @@
+import multiprocessing.util
 import os
 import shutil
 import sys
@@ -21,12 +22,14 @@ if _WORKERS > 1:
 @pytest.fixture(autouse=True, scope="session")
 def _temp_files_in_a_folder_of_the_tests() -> Iterator[None]:
     """
-    Temporary files of the tests and of the commands they start go in a folder of their own, removed at the end,
-    not in the system's: SB3 makes an empty ``SB3-<date>`` log folder under ``tempfile.gettempdir()`` for every
-    model built with ``verbose=0`` and no log path. The folder's path stays short: Ray puts its sockets under
-    ``TMPDIR``, and a socket's path has at most 107 characters.
+    Temporary files of the tests and of the commands they start go in a folder of their own, removed when the
+    process exits, not in the system's: SB3 makes an empty ``SB3-<date>`` log folder under
+    ``tempfile.gettempdir()`` for every model built with ``verbose=0`` and no log path. The folder's path stays
+    short: Ray puts its sockets under ``TMPDIR``, and a socket's path has at most 107 characters.
     """
     folder = tempfile.mkdtemp(prefix="sb3hiro-tests-")
+    # removed at exit after multiprocessing's own temporary folder in it (its exit priority is -100)
+    multiprocessing.util.Finalize(None, shutil.rmtree, args=(folder, True), exitpriority=-200)
     saved_tempdir, saved_env = tempfile.tempdir, os.environ.get("TMPDIR")
     tempfile.tempdir = os.environ["TMPDIR"] = folder
     yield
@@ -35,4 +38,3 @@ def _temp_files_in_a_folder_of_the_tests() -> Iterator[None]:
         os.environ.pop("TMPDIR", None)
     else:
         os.environ["TMPDIR"] = saved_env
-    shutil.rmtree(folder, ignore_errors=True)
