@@ -61,17 +61,19 @@ def gymnasium_ant_xml(gear: float = RELEASE_ANT_GEAR) -> str:
     return cached_model_path(("gymnasium_ant_gear", f"{gear:g}"), build)
 
 
-def mujoco_model(env: gym.Env) -> Any:
-    """The MuJoCo model that an env's actions drive: Gymnasium-Robotics' ``ant_env`` / ``point_env``, else its own."""
+def mujoco_agent(env: gym.Env) -> Any:
+    """The MuJoCo env that an env's actions drive (its ``model`` and ``data``): Gymnasium-Robotics' ``ant_env`` /
+    ``point_env``, else the env itself (unwrapped)."""
     unwrapped = env.unwrapped
-    for name in ("ant_env", "point_env"):
-        if hasattr(unwrapped, name):
-            unwrapped = getattr(unwrapped, name)
-            break
-    model = getattr(unwrapped, "model", None)
-    if model is None or not hasattr(model, "actuator_gear"):
-        raise ValueError(f"{env.spec.id if env.spec else env} is not a MuJoCo env: it has no actuators to set the gear of")
-    return model
+    agent = next((getattr(unwrapped, name) for name in ("ant_env", "point_env") if hasattr(unwrapped, name)), unwrapped)
+    if not hasattr(getattr(agent, "model", None), "actuator_gear") or getattr(agent, "data", None) is None:
+        raise ValueError(f"{env.spec.id if env.spec else env} is not a MuJoCo env: it has no MuJoCo model and data")
+    return agent
+
+
+def mujoco_model(env: gym.Env) -> Any:
+    """The MuJoCo model that an env's actions drive (:func:`mujoco_agent`'s)."""
+    return mujoco_agent(env).model
 
 
 class ActuatorGear(gym.Wrapper):

@@ -43,19 +43,10 @@ from stable_baselines3.common.save_util import load_from_pkl
 import sb3_hiro  # noqa: F401  (registers the envs)
 from sb3_hiro.cli import check_env_id
 from sb3_hiro.dict_obs import DictLayout
+from sb3_hiro_envs.robotics import mujoco_agent
 
 FIELDS = ["step_from", "step_to", "windows", "on_back", "upright", "torso_height"]
 RANDOM_FIELDS = ["episode", "steps", "on_back", "ended_on_back"]
-
-
-def mujoco_data(env: gym.Env):
-    """The MuJoCo ``data`` of the env's agent: Gymnasium-Robotics' ``ant_env``, else the env's own."""
-    unwrapped = env.unwrapped
-    inner = getattr(unwrapped, "ant_env", unwrapped)
-    data = getattr(inner, "data", None)
-    if data is None:
-        raise ValueError(f"{env.spec.id if env.spec else env}: not a MuJoCo env (no data to read the torso from)")
-    return data
 
 
 def flat_observation(space: spaces.Space, obs) -> np.ndarray:
@@ -74,7 +65,7 @@ def torso_dims(env: gym.Env) -> tuple[int, int]:
     env.reset(seed=0)
     obs, *_ = env.step(np.zeros(env.action_space.shape, dtype=env.action_space.dtype))
     flat = flat_observation(env.observation_space, obs)
-    qpos = np.asarray(mujoco_data(env).qpos, dtype=np.float64)
+    qpos = np.asarray(mujoco_agent(env).data.qpos, dtype=np.float64)
     height, quaternion = qpos[2], qpos[3:7]
     for start in range(len(flat) - 3):
         if np.allclose(flat[start : start + 4], quaternion, atol=1e-6) and start >= 1 and np.isclose(flat[start - 1], height):
@@ -135,7 +126,7 @@ def random_episodes(env: gym.Env, episodes: int, seed: int = 0) -> list[dict[str
     rows = []
     for episode in range(episodes):
         env.reset(seed=seed + episode)
-        data, on_back, done = mujoco_data(env), [], False
+        data, on_back, done = mujoco_agent(env).data, [], False
         while not done:
             *_, terminated, truncated, _ = env.step(env.action_space.sample())
             on_back.append(float(up_axis_z(np.asarray(data.qpos[3:7], dtype=np.float64))) < 0.0)
