@@ -193,14 +193,16 @@ def main() -> None:
     high = load_from_pkl(args.buffer)["high"]
     n = high.buffer_size if high.full else high.pos
     order = np.arange(n) if not high.full else (np.arange(n) + high.pos) % n  # oldest first
-    windows = high.window_observations[order].astype(np.float64)
+    obs_dim = high.window_observations.shape[-1]
+    if obs_dim <= height_dim + 4:
+        parser.error(f"--buffer {args.buffer}: its states have {obs_dim} dims; --env {args.env}'s have more")
+    # the torso's height and quaternion only, before reordering: a full buffer's states are gigabytes
+    torso = high.window_observations[:n, :, height_dim : height_dim + 5][order].astype(np.float64)
     lengths = high.window_lengths[order]
-    if windows.shape[-1] <= height_dim + 4:
-        parser.error(f"--buffer {args.buffer}: its states have {windows.shape[-1]} dims; --env {args.env}'s have more")
     first_step = 0 if not high.full else (args.last_step or 0) - high.c * n
     if high.full and args.last_step is None:
         parser.error("--last-step is needed for a buffer that has wrapped round (to date its windows)")
-    rows = upright_rows(windows, lengths, high.c, height_dim, first_step, args.block)
+    rows = upright_rows(torso, lengths, high.c, 0, first_step, args.block)
     for row in rows:
         print(
             f"steps {row['step_from']}-{row['step_to']}: {row['windows']} windows, on its back {row['on_back']:.2f}, "
