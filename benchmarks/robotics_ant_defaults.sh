@@ -17,13 +17,15 @@
 #   reward0.1 the low level's reward x 0.1
 #   gear30    the motors' gear 30 where Gymnasium's ant.xml has 150: the release's torques (+-30), at which
 #             random actions leave the ant on its feet (sb3_hiro_envs.robotics; <OUT>/ant_gear30.xml as xml_file)
+#   release_ant the release's whole ant (this package's ant.xml): torques +-30 and timestep 0.02, so that a step
+#             lasts 0.1 s as the paper's, and the release's contacts (<OUT>/ant_release.xml as xml_file)
 # Each setting's rows go in <OUT>/runs/hiro<_setting>_seed0.csv; <OUT>/curves.png draws them all.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT="${1:-results/robotics_ant_defaults}"
 shift || true
 SETTINGS=("$@")
-[ ${#SETTINGS[@]} -gt 0 ] || SETTINGS=(default range5 range2 c20 torso reward0.1 gear30)
+[ ${#SETTINGS[@]} -gt 0 ] || SETTINGS=(default range5 range2 c20 torso reward0.1 gear30 release_ant)
 STEPS="${STEPS:-150000}"
 MOVE="${PROBE_MOVE:-1.0}"
 COMMON=(--env AntMaze_UMaze-v5 --algos hiro --gym-packages gymnasium_robotics --seeds 0 --steps "$STEPS"
@@ -50,7 +52,12 @@ for setting in "${SETTINGS[@]}"; do
       xml="$(cd "$OUT" && pwd)/ant_gear30.xml"
       gear_xml 30 "$xml"
       extra=(--env-kwargs "xml_file=$xml" --tag _gear30 --probe-fraction "$(fraction 10)") ;;
-    *) echo "unknown SETTING $setting (default range5 range2 c20 torso reward0.1 gear30)" >&2; exit 2 ;;
+    release_ant)
+      mkdir -p "$OUT"
+      xml="$(cd "$OUT" && pwd)/ant_release.xml"
+      python -c "import shutil, sys; from sb3_hiro_envs.robotics import release_ant_xml; shutil.copyfile(release_ant_xml(), sys.argv[1])" "$xml"
+      extra=(--env-kwargs "xml_file=$xml" --tag _release_ant --probe-fraction "$(fraction 10)") ;;
+    *) echo "unknown SETTING $setting (default range5 range2 c20 torso reward0.1 gear30 release_ant)" >&2; exit 2 ;;
   esac
   python benchmarks/learning.py "${COMMON[@]}" "${extra[@]}"  # each run redraws the curves of all in OUT
 done

@@ -11,6 +11,10 @@ leave it on its feet. Two ways to give Gymnasium's ant gear 30, the actions stil
   hyperparameters; ``ActuatorGear(gym.make("AntMaze_UMaze-v5"))``);
 - :func:`gymnasium_ant_xml`, an ``ant.xml`` with that gear, for the env's own ``xml_file`` argument
   (``gym.make("AntMaze_UMaze-v5", xml_file=gymnasium_ant_xml())``, or ``--env-kwargs`` of a script).
+
+The release's ant differs from Gymnasium's in two more ways: its timestep is 0.02 (Gymnasium's 0.01), so that
+at the frame skip of 5 that both use an env step lasts 0.1 s, as the paper's, where Gymnasium-Robotics' lasts
+0.05 s; and its contacts are softer. :func:`release_ant_xml` gives the maze the release's whole ant.
 """
 
 from __future__ import annotations
@@ -59,6 +63,19 @@ def gymnasium_ant_xml(gear: float = RELEASE_ANT_GEAR) -> str:
         return xml
 
     return cached_model_path(("gymnasium_ant_gear", f"{gear:g}"), build)
+
+
+def release_ant_xml() -> str:
+    """
+    Path of the release's ``ant.xml`` (this package's, that of :class:`sb3_hiro_envs.AntAgent`), for
+    Gymnasium-Robotics' ``AntMaze`` ``xml_file`` argument.
+
+    In that maze the ant then moves as this package's own ant (dt 0.1, torques ±30, the release's contacts), its
+    actions in [-30, 30] (the release's control range, gear 1) rather than [-1, 1].
+
+    :return: the file's path
+    """
+    return path.join(path.dirname(path.abspath(__file__)), "assets", "ant.xml")
 
 
 def mujoco_agent(env: gym.Env) -> Any:

@@ -893,9 +893,9 @@ def test_the_robotics_ant_settings_script_runs_each_setting_as_named(tmp_path: P
     pytest.importorskip("gymnasium_robotics")
     sizes = {"STEPS": "300", "EVAL_FREQ": "300", "EVAL_EPISODES": "1", "PROBE_TRIALS": "2"}
     script = ROOT / "benchmarks" / "robotics_ant_defaults.sh"
-    settings = ["default", "range2", "c20", "torso", "reward0.1", "gear30"]
+    settings = ["default", "range2", "c20", "torso", "reward0.1", "gear30", "release_ant"]
     subprocess.run(["bash", str(script), str(tmp_path), *settings], env={**os.environ, **sizes}, check=True)
-    names = ["hiro", "hiro_range2", "hiro_c20", "hiro_torso", "hiro_reward0.1", "hiro_gear30"]
+    names = ["hiro", "hiro_range2", "hiro_c20", "hiro_torso", "hiro_reward0.1", "hiro_gear30", "hiro_release_ant"]
     for name in names:
         with open(tmp_path / "runs" / f"{name}_seed0.csv") as f:
             (row,) = list(csv.DictReader(f))
@@ -916,6 +916,10 @@ def test_the_robotics_ant_settings_script_runs_each_setting_as_named(tmp_path: P
     import_gym_packages(["gymnasium_robotics"])
     env = gym.make("AntMaze_UMaze-v5", **recorded)
     assert env.unwrapped.ant_env.model.actuator_gear[:, 0].tolist() == [30.0] * 8
+    # release_ant: the release's ant.xml, a step of 0.1 s
+    recorded = json.loads((tmp_path / "checkpoints" / "hiro_release_ant_seed0_env_kwargs.json").read_text())
+    assert recorded == {"xml_file": str(tmp_path / "ant_release.xml")}
+    assert gym.make("AntMaze_UMaze-v5", **recorded).unwrapped.ant_env.dt == pytest.approx(0.1)
     assert not (tmp_path / "checkpoints" / "hiro_seed0_env_kwargs.json").read_text().strip("{}")
     bad = subprocess.run(["bash", str(script), str(tmp_path), "range7"], capture_output=True, text=True)
     assert bad.returncode == 2 and "unknown SETTING range7" in bad.stderr

@@ -557,6 +557,32 @@ def test_gymnasium_ants_gear_by_wrapper_and_by_xml_file_are_the_same_ant() -> No
     assert mujoco_model(ActuatorGear(gym.make("AntMaze_UMaze-v5"), gear=75)).actuator_gear[0, 0] == 75.0
 
 
+def test_the_releases_ant_in_gymnasium_robotics_maze_moves_as_this_packages_ant() -> None:
+    """``release_ant_xml`` in ``AntMaze_UMaze-v5``: dt 0.1, actions in [-30, 30], and from the same state (the
+    world shifted in x, y) the same actions move its ant as they move AntMaze-v0's, until a wall is near."""
+    pytest.importorskip("gymnasium_robotics")
+    import mujoco
+
+    from sb3_hiro.cli import import_gym_packages
+    from sb3_hiro_envs.robotics import mujoco_agent, release_ant_xml
+
+    import_gym_packages(["gymnasium_robotics"])
+    robotics, own = gym.make("AntMaze_UMaze-v5", xml_file=release_ant_xml()), gym.make("AntMaze-v0")
+    robotics.reset(seed=0)
+    own.reset(seed=0)
+    agent, theirs = mujoco_agent(robotics), own.unwrapped.data
+    assert agent.dt == pytest.approx(0.1) and robotics.action_space == own.action_space
+    agent.data.qpos[2:15], agent.data.qvel[:14] = theirs.qpos[2:15], theirs.qvel[:14]
+    mujoco.mj_forward(agent.model, agent.data)
+    start_robotics, start_own = agent.data.qpos[:2].copy(), theirs.qpos[:2].copy()
+    for action in np.random.default_rng(1).uniform(-30, 30, (10, 8)).astype(np.float32):
+        robotics.step(action)
+        own.step(action)
+        np.testing.assert_allclose(agent.data.qpos[:2] - start_robotics, theirs.qpos[:2] - start_own, atol=1e-9)
+        np.testing.assert_allclose(agent.data.qpos[2:15], theirs.qpos[2:15], atol=1e-9)
+        np.testing.assert_allclose(agent.data.qvel[:14], theirs.qvel[:14], atol=1e-9)
+
+
 @pytest.mark.parametrize("gear", [0, -30, float("nan"), float("inf"), "30", True, None])
 def test_a_gear_that_is_not_a_positive_number_is_refused_by_name(gear) -> None:
     from sb3_hiro_envs.robotics import ActuatorGear, gymnasium_ant_xml
