@@ -73,6 +73,7 @@ from typing import Any
 
 import numpy as np
 
+from sb3_hiro.cli import parse_key_values
 from sb3_hiro.evaluation import evaluate, make_env
 
 #: the variants this benchmark knows, and how each differs from the task's HIRO entry
@@ -160,27 +161,25 @@ def check_env_argument(
         parser.error(f"--env {env_id} has no entry in {path}; the entries: {sorted(entries)}")
 
 
-def parse_overrides(pairs: list[str], what: str = "--set", of: str = "a HIRO argument") -> dict[str, Any]:
-    """``KEY=VALUE`` pairs (``--set``, ``--env-kwargs``) as keyword arguments; values are Python literals."""
-    import ast
+def check_env_kwargs_argument(parser: argparse.ArgumentParser, env_id: str, pairs: list[str]) -> None:
+    """Stop with a usage error, before any run starts, if the env cannot be made with ``--env-kwargs``
+    (an argument it does not take, a value it refuses)."""
+    import gymnasium as gym
 
-    overrides = {}
-    for pair in pairs:
-        key, sep, value = pair.partition("=")
-        if not sep or not key.isidentifier():
-            raise ValueError(f"{what} expects KEY=VALUE with KEY {of}, got {pair!r}")
-        try:
-            overrides[key] = ast.literal_eval(value)
-        except (ValueError, SyntaxError):
-            overrides[key] = value  # a bare string such as fun
-    return overrides
+    env_kwargs = parse_key_values(pairs, flag="--env-kwargs", of="an argument of the env")
+    if not env_kwargs:
+        return
+    try:
+        gym.make(env_id, **env_kwargs).close()
+    except (ValueError, TypeError, gym.error.Error) as error:
+        parser.error(f"--env {env_id} with --env-kwargs {' '.join(pairs)}: {error}")
 
 
 def check_settings_arguments(parser: argparse.ArgumentParser, args: argparse.Namespace) -> dict[str, Any]:
     """Check ``--set``, ``--env-kwargs`` and ``--tag`` (a usage error otherwise); return ``--set``'s overrides."""
     try:
-        overrides = parse_overrides(args.set)
-        env_kwargs = parse_overrides(args.env_kwargs, what="--env-kwargs", of="an argument of the env")
+        overrides = parse_key_values(args.set)
+        env_kwargs = parse_key_values(args.env_kwargs, flag="--env-kwargs", of="an argument of the env")
     except ValueError as error:
         parser.error(str(error))
     if overrides and not args.tag:
@@ -819,7 +818,7 @@ def run_on_ray(
 def job_calls(args: argparse.Namespace, overrides: dict[str, Any], storage: str) -> list[tuple[Any, tuple]]:
     """The command's (function, arguments) per (algo, seed): :func:`run`, or :func:`reevaluate_best` for
     ``--best-so-far``, writing to ``storage`` (``--out``, or ``--storage`` for ``--ray``)."""
-    env_kwargs = parse_overrides(args.env_kwargs, what="--env-kwargs", of="an argument of the env") or None
+    env_kwargs = parse_key_values(args.env_kwargs, flag="--env-kwargs", of="an argument of the env") or None
     calls: list[tuple[Any, tuple]] = []
     for algo, seed in [(algo, seed) for seed in args.seeds for algo in args.algos]:
         if args.best_so_far:
@@ -973,6 +972,7 @@ def main() -> None:
         parser.error(f"--seeds must be integers >= 0, got {args.seeds}")
     if not args.plot_only:
         check_env_argument(parser, args.env, args.gym_packages, args.conf_file)
+        check_env_kwargs_argument(parser, args.env, args.env_kwargs)
     if args.best_episodes < 0:
         parser.error(f"--best-episodes must be 0 (no best model) or a positive number of episodes, got {args.best_episodes}")
     if args.probe_trials < 0:

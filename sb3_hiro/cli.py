@@ -4,9 +4,11 @@ value and what is allowed, before any run starts, instead of a traceback from de
 from __future__ import annotations
 
 import argparse
+import ast
 import importlib
 import os
 from collections.abc import Iterable
+from typing import Any
 
 
 def check_model_file(parser: argparse.ArgumentParser, flag: str, path: str | None) -> None:
@@ -67,3 +69,27 @@ def check_positive(parser: argparse.ArgumentParser, **flags: float | None) -> No
     for name, value in flags.items():
         if value is not None and not value > 0:
             parser.error(f"--{name.replace('_', '-')} must be a positive number, got {value}")
+
+
+def parse_key_values(pairs: Iterable[str], flag: str = "--set", of: str = "a HIRO argument") -> dict[str, Any]:
+    """
+    ``KEY=VALUE`` pairs (``--set``, ``--env-kwargs``) as keyword arguments.
+
+    A value is a Python literal (``0.1``, ``None``, ``(0, 1)``) where it parses as one, else the string as written
+    (a path, a function's name).
+
+    :param pairs: the flag's ``KEY=VALUE`` words
+    :param flag: the flag, for the error
+    :param of: what a key names, for the error
+    :raises ValueError: for a word without ``=`` or whose key is not an identifier
+    """
+    values = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key.isidentifier():
+            raise ValueError(f"{flag} expects KEY=VALUE with KEY {of}, got {pair!r}")
+        try:
+            values[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            values[key] = value
+    return values

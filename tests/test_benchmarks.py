@@ -17,6 +17,7 @@ import torch as th
 
 import sb3_hiro_envs  # noqa: F401  (registers the envs)
 from sb3_hiro import HIRO
+from sb3_hiro.cli import parse_key_values
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -231,7 +232,7 @@ def test_the_packaged_point_entry_is_the_earlier_one_with_the_peer_settings(lear
         text=True,
         check=True,
     ).stdout
-    overrides = learning.parse_overrides(shlex.split(printed))
+    overrides = parse_key_values(shlex.split(printed))
     assert {"policy_kwargs", "train_freq", "gamma", "exploration_noise"} <= set(overrides)
     earlier = learning.hiro_hyperparams("PointMaze-v0", ROOT / "benchmarks" / "hiro_point_150k.yml")
     packaged = learning.hiro_hyperparams("PointMaze-v0")
@@ -258,18 +259,16 @@ def test_point_goal_presets_coincide() -> None:
     assert tuple(specs[0].goal_half_range) == tuple(specs[1].goal_half_range)
 
 
-def test_set_overrides_parse_literals_and_names(learning: ModuleType) -> None:
-    overrides = learning.parse_overrides(
-        ["high_actor_learning_rate=1e-4", "correction=fun", "c=5", "correction_std_scale=0.25"]
-    )
+def test_set_overrides_parse_literals_and_names() -> None:
+    overrides = parse_key_values(["high_actor_learning_rate=1e-4", "correction=fun", "c=5", "correction_std_scale=0.25"])
     assert overrides == {"high_actor_learning_rate": 1e-4, "correction": "fun", "c": 5, "correction_std_scale": 0.25}
-    assert learning.parse_overrides(["correction=None"]) == {"correction": None}
+    assert parse_key_values(["correction=None"]) == {"correction": None}
 
 
 @pytest.mark.parametrize("pair", ["high_actor_learning_rate", "=1", "not a name=1"])
-def test_set_rejects_malformed_pairs(learning: ModuleType, pair: str) -> None:
+def test_set_rejects_malformed_pairs(pair: str) -> None:
     with pytest.raises(ValueError, match="KEY=VALUE"):
-        learning.parse_overrides([pair])
+        parse_key_values([pair])
 
 
 def test_runs_record_the_low_level_probe_for_hiro_only(learning: ModuleType, tmp_path: Path) -> None:
@@ -872,6 +871,21 @@ def test_cli_checks_stop_with_a_usage_error_naming_the_flag(tmp_path, capsys):
         ("analysis/probe_low_level.py", ["--env", "Nope-v0"], "--env Nope-v0:"),
         ("analysis/probe_low_level.py", ["--trials", "0"], "--trials must be a positive number, got 0"),
         ("analysis/swap_levels.py", ["--found", "a.zip", "--lost", "b.zip"], "--found a.zip: no such model file"),
+        (
+            "learning.py",
+            ["--env", "AntMaze-v0", "--algos", "hiro", "--env-kwargs", "wings=2", "--tag", "_w"],
+            "--env AntMaze-v0 with --env-kwargs wings=2: MazeEnv.__init__() got an unexpected keyword argument 'wings'",
+        ),
+        (
+            "analysis/upright_share.py",
+            ["--env", "AntMaze-v0", "--random-episodes", "1", "--env-kwargs", "maze"],
+            "--env-kwargs expects KEY=VALUE with KEY an argument of the env, got 'maze'",
+        ),
+        (
+            "analysis/upright_share.py",
+            ["--env", "AntMaze-v0", "--random-episodes", "1", "--env-kwargs", "wings=2"],
+            "unexpected keyword argument 'wings'",
+        ),
         ("speed/throughput.py", ["--steps", "0"], "--steps must be a positive number, got 0"),
         ("speed/throughput.py", ["--micro-repeats", "0"], "--micro-repeats must be a positive number, got 0"),
         ("speed/throughput.py", ["--micro-repeats", "-5"], "--micro-repeats must be a positive number, got -5"),

@@ -30,7 +30,6 @@ actions (seeded by ``--seed``), one row each (its steps, the share of them on th
 from __future__ import annotations
 
 import argparse
-import ast
 import csv
 import os
 from pathlib import Path
@@ -41,7 +40,7 @@ from gymnasium import spaces
 from stable_baselines3.common.save_util import load_from_pkl
 
 import sb3_hiro  # noqa: F401  (registers the envs)
-from sb3_hiro.cli import check_env_id
+from sb3_hiro.cli import check_env_id, parse_key_values
 from sb3_hiro.dict_obs import DictLayout
 from sb3_hiro_envs.robotics import mujoco_agent
 
@@ -167,19 +166,14 @@ def main() -> None:
     if args.buffer is not None and not os.path.isfile(args.buffer):
         parser.error(f"--buffer {args.buffer}: no such file")
     check_env_id(parser, "--env", args.env, args.gym_packages)
-    env_kwargs = {}
-    for pair in args.env_kwargs:
-        key, sep, value = pair.partition("=")
-        if not sep or not key.isidentifier():
-            parser.error(f"--env-kwargs expects KEY=VALUE with KEY an argument of the env, got {pair!r}")
-        try:
-            env_kwargs[key] = ast.literal_eval(value)
-        except (ValueError, SyntaxError):
-            env_kwargs[key] = value  # a bare string, such as a path
+    try:
+        env_kwargs = parse_key_values(args.env_kwargs, flag="--env-kwargs", of="an argument of the env")
+    except ValueError as error:
+        parser.error(str(error))
     try:
         env = gym.make(args.env, **env_kwargs)
         height_dim, _ = torso_dims(env)
-    except (ValueError, gym.error.Error) as error:
+    except (ValueError, TypeError, gym.error.Error) as error:  # TypeError: an argument the env does not take
         parser.error(f"--env {args.env}: {error}")
     if args.random_episodes is not None:
         rows = random_episodes(env, args.random_episodes, args.seed)
