@@ -14,7 +14,8 @@ leave it on its feet. Two ways to give Gymnasium's ant gear 30, the actions stil
 
 The release's ant differs from Gymnasium's in two more ways: its timestep is 0.02 (Gymnasium's 0.01), so that
 at the frame skip of 5 that both use an env step lasts 0.1 s, as the paper's, where Gymnasium-Robotics' lasts
-0.05 s; and its contacts are softer. :func:`release_ant_xml` gives the maze the release's whole ant.
+0.05 s; and its contacts are softer. :func:`release_ant_xml` (for ``xml_file``) and :class:`ReleaseAnt` (a
+wrapper) give the maze the release's whole ant.
 """
 
 from __future__ import annotations
@@ -30,8 +31,12 @@ from sb3_hiro_envs.core import cached_model_path
 
 #: the release's torque range (±30) as a gear on Gymnasium's controls in [-1, 1]
 RELEASE_ANT_GEAR = 30.0
-#: Gymnasium's ant.xml has eight motors
+#: the release's ant.xml: its timestep (Gymnasium's: 0.01) and its contacts' solimp (MuJoCo's default: 0.9 0.95 0.001)
+RELEASE_ANT_TIMESTEP = 0.02
+RELEASE_ANT_SOLIMP = (0.8, 0.8, 0.01)
+#: Gymnasium's ant.xml has eight motors, one per joint
 _ANT_MOTORS = 8
+_ANT_JOINTS = tuple(f"{part}_{leg}" for leg in range(1, 5) for part in ("hip", "ankle"))
 _MOTOR_GEAR = re.compile(r'(<motor [^>]*gear=")[^"]*"')
 
 
@@ -109,3 +114,32 @@ class ActuatorGear(gym.Wrapper):
         super().__init__(env)
         self.gear = _check_gear(gear)
         mujoco_model(env).actuator_gear[:, 0] = self.gear
+
+
+class ReleaseAnt(ActuatorGear):
+    """
+    Gives Gymnasium's ant (Gymnasium-Robotics' AntMaze) the release's whole ant: the torques of ±30 (gear 30, the
+    actions still in [-1, 1]), the timestep 0.02, so that an env step lasts 0.1 s as the paper's (Gymnasium's:
+    0.05 s), and the release's softer contacts (solimp 0.8 0.8 0.01 on every geom, the maze's walls too, as in the
+    release, whose defaults apply to the whole model).
+
+    The same ant as :func:`release_ant_xml` as ``xml_file``, where the actions are in [-30, 30] instead. The model
+    is changed in place when the wrapper is built; the spaces are the env's own, and ``metadata["render_fps"]``
+    follows the new step (a video plays at the ant's speed).
+
+    :param env: Gymnasium-Robotics' AntMaze (any env whose MuJoCo model is Gymnasium's ant)
+    """
+
+    def __init__(self, env: gym.Env) -> None:
+        model = mujoco_model(env)
+        joints = {model.joint(model.actuator_trnid[a, 0]).name for a in range(model.nu)} if model.nu else set()
+        if model.nu != _ANT_MOTORS or joints != set(_ANT_JOINTS):
+            name = env.spec.id if env.spec else env
+            raise ValueError(
+                f"ReleaseAnt needs Gymnasium's ant, whose {_ANT_MOTORS} motors drive the joints {', '.join(_ANT_JOINTS)}; "
+                f"{name}'s {model.nu} actuators drive {sorted(joints)}"
+            )
+        super().__init__(env, gear=RELEASE_ANT_GEAR)
+        model.opt.timestep = RELEASE_ANT_TIMESTEP
+        model.geom_solimp[:, :3] = RELEASE_ANT_SOLIMP
+        self.metadata = {**env.metadata, "render_fps": round(1.0 / mujoco_agent(env).dt)}

@@ -583,6 +583,44 @@ def test_the_releases_ant_in_gymnasium_robotics_maze_moves_as_this_packages_ant(
         np.testing.assert_allclose(agent.data.qvel[:14], theirs.qvel[:14], atol=1e-9)
 
 
+def test_release_ant_wrapper_and_xml_file_are_the_same_ant() -> None:
+    """``ReleaseAnt`` (actions in [-1, 1]) and ``release_ant_xml`` (actions in [-30, 30]) give the maze the same
+    ant: bit for bit the same observations under the same torques; a step of 0.1 s, the video at its speed."""
+    pytest.importorskip("gymnasium_robotics")
+    from sb3_hiro.cli import import_gym_packages
+    from sb3_hiro_envs.robotics import ReleaseAnt, mujoco_agent, mujoco_model, release_ant_xml
+
+    import_gym_packages(["gymnasium_robotics"])
+    plain = gym.make("AntMaze_UMaze-v5")
+    wrapped, by_file = ReleaseAnt(gym.make("AntMaze_UMaze-v5")), gym.make("AntMaze_UMaze-v5", xml_file=release_ant_xml())
+    assert wrapped.action_space == plain.action_space and by_file.action_space.high.tolist() == [30.0] * 8
+    assert mujoco_agent(wrapped).dt == pytest.approx(0.1) and wrapped.metadata["render_fps"] == 10
+    np.testing.assert_allclose(mujoco_model(wrapped).geom_solimp, mujoco_model(by_file).geom_solimp)
+    actions = (np.random.default_rng(0).integers(-64, 65, (100, 8)) / 64).astype(np.float32)  # x 30 exact
+    paths = []
+    for env, scale in ((wrapped, 1.0), (by_file, 30.0), (plain, 1.0)):
+        obs, _ = env.reset(seed=3)
+        states = [obs["observation"]]
+        for action in actions:
+            obs, *_ = env.step(action * np.float32(scale))
+            states.append(obs["observation"])
+        paths.append(np.array(states))
+    np.testing.assert_array_equal(paths[0], paths[1])
+    assert not np.allclose(paths[0], paths[2])
+
+
+def test_release_ant_refuses_an_env_that_is_not_gymnasiums_ant() -> None:
+    pytest.importorskip("gymnasium_robotics")
+    from sb3_hiro.cli import import_gym_packages
+    from sb3_hiro_envs.robotics import ReleaseAnt
+
+    import_gym_packages(["gymnasium_robotics"])
+    with pytest.raises(ValueError, match=r"ReleaseAnt needs Gymnasium's ant, .* PointMaze_UMaze-v3's 2 actuators drive"):
+        ReleaseAnt(gym.make("PointMaze_UMaze-v3"))
+    with pytest.raises(ValueError, match="Pendulum-v1 is not a MuJoCo env"):
+        ReleaseAnt(gym.make("Pendulum-v1"))
+
+
 @pytest.mark.parametrize("gear", [0, -30, float("nan"), float("inf"), "30", True, None])
 def test_a_gear_that_is_not_a_positive_number_is_refused_by_name(gear) -> None:
     from sb3_hiro_envs.robotics import ActuatorGear, gymnasium_ant_xml
@@ -616,3 +654,6 @@ def test_actuator_gear_as_rl_zoo3s_env_wrapper() -> None:
     wrapper = get_wrapper_class(yaml.safe_load(line))
     env = wrapper(gym.make("AntMaze_UMaze-v5"))
     assert mujoco_model(env).actuator_gear[:, 0].tolist() == [30.0] * 8
+    (line,) = re.findall(r"`(env_wrapper: [^`]*ReleaseAnt[^`]*)`", docs)
+    env = get_wrapper_class(yaml.safe_load(line))(gym.make("AntMaze_UMaze-v5"))
+    assert mujoco_model(env).opt.timestep == 0.02 and mujoco_model(env).actuator_gear[:, 0].tolist() == [30.0] * 8

@@ -107,8 +107,9 @@ PointMaze_UMaze-v3: &robotics_point
 PointMaze_UMazeDense-v3: *robotics_point
 
 # The release's ant settings, on Gymnasium's ant (torques +-1, gear 150): noise 10 % of the range
-# (sb3_hiro_envs.robotics.ActuatorGear gives the ant the release's torques, gear 30; not applied here until it is
-# shown to help: docs/RESULTS.md, "The ant's low level on AntMaze_UMaze-v5")
+# (sb3_hiro_envs.robotics.ActuatorGear gives the ant the release's torques, gear 30, and ReleaseAnt the release's
+# whole ant, with its 0.1 s step; neither is applied here until it is shown to help: docs/RESULTS.md, "The ant's
+# low level on AntMaze_UMaze-v5")
 AntMaze_UMaze-v5: &robotics_ant
   n_timesteps: !!float 1e7
   policy: MultiInputPolicy
