@@ -1,5 +1,5 @@
 """
-Gymnasium's ant with the HIRO release's motor torques, for Gymnasium-Robotics' ``AntMaze`` envs.
+Gymnasium's ant made the HIRO release's (its motor torques, or all of it), for Gymnasium-Robotics' ``AntMaze`` envs.
 
 Gymnasium's ``ant.xml`` (the ant of Gymnasium-Robotics' AntMaze) drives each of its eight joints with
 ``gear="150"`` from controls in [-1, 1]: torques up to ±150. The release's ant (:class:`sb3_hiro_envs.AntAgent`)
@@ -26,6 +26,7 @@ from os import path
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 
 from sb3_hiro_envs.core import cached_model_path
 
@@ -132,12 +133,17 @@ class ReleaseAnt(ActuatorGear):
 
     def __init__(self, env: gym.Env) -> None:
         model = mujoco_model(env)
+        name = env.spec.id if env.spec else env
         joints = {model.joint(model.actuator_trnid[a, 0]).name for a in range(model.nu)} if model.nu else set()
         if model.nu != _ANT_MOTORS or joints != set(_ANT_JOINTS):
-            name = env.spec.id if env.spec else env
             raise ValueError(
                 f"ReleaseAnt needs Gymnasium's ant, whose {_ANT_MOTORS} motors drive the joints {', '.join(_ANT_JOINTS)}; "
                 f"{name}'s {model.nu} actuators drive {sorted(joints)}"
+            )
+        if not np.array_equal(model.actuator_ctrlrange, np.tile([-1.0, 1.0], (model.nu, 1))):
+            raise ValueError(
+                f"ReleaseAnt needs Gymnasium's ant, whose controls are in [-1, 1]; {name}'s are in "
+                f"{model.actuator_ctrlrange.tolist()} (the release's ant already has its torques of ±30 as controls)"
             )
         super().__init__(env, gear=RELEASE_ANT_GEAR)
         model.opt.timestep = RELEASE_ANT_TIMESTEP

@@ -619,6 +619,8 @@ def test_release_ant_refuses_an_env_that_is_not_gymnasiums_ant() -> None:
         ReleaseAnt(gym.make("PointMaze_UMaze-v3"))
     with pytest.raises(ValueError, match="Pendulum-v1 is not a MuJoCo env"):
         ReleaseAnt(gym.make("Pendulum-v1"))
+    with pytest.raises(ValueError, match=r"controls are in \[-1, 1\]; AntMaze-v0's are in \[\[-30.0, 30.0\]"):
+        ReleaseAnt(gym.make("AntMaze-v0"))  # the release's ant already: gear 30 would give torques of ±900
 
 
 @pytest.mark.parametrize("gear", [0, -30, float("nan"), float("inf"), "30", True, None])
