@@ -97,6 +97,8 @@ ALGOS: dict[str, dict[str, Any]] = {
     "td3_her": {},
     "sac_her": {},
 }
+#: the one zoo env_wrapper of hiro.yml that this benchmark applies (make_env does, to every Dict env)
+SUCCESS_INFO = "sb3_hiro.dict_obs.SuccessInfo"
 #: SB3's usual HER settings
 HER_KWARGS = {"n_sampled_goal": 4, "goal_selection_strategy": "future"}
 #: the rows that are SB3's flat agents (TD3, SAC), not HIRO
@@ -127,7 +129,13 @@ def hiro_hyperparams(env_id: str, conf_file: str | Path | None = None) -> dict[s
         entry = dict(yaml.safe_load(f)[env_id])
     entry.pop("n_timesteps", None)
     entry.pop("policy", None)
-    entry.pop("env_wrapper", None)  # the zoo's; make_env applies it
+    wrappers = entry.pop("env_wrapper", None)  # the zoo's; make_env applies SuccessInfo, and only it
+    if wrappers not in (None, SUCCESS_INFO, [SUCCESS_INFO]):
+        raise ValueError(
+            f"the {env_id} entry of {conf_file or DEFAULT_HYPERPARAMS} wraps the env in env_wrapper: {wrappers!r}; this "
+            f"benchmark applies only {SUCCESS_INFO} (for Dict envs), so its rows would not be that entry's. Give the "
+            "wrapper's change as --env-kwargs, or leave it out of the entry"
+        )
     if isinstance(entry.get("policy_kwargs"), str):
         entry["policy_kwargs"] = eval(entry["policy_kwargs"])  # the zoo's own convention for this field
     if isinstance(entry.get("train_freq"), list):
@@ -159,6 +167,10 @@ def check_env_argument(
         parser.error(f"{path} must map env IDs to their settings (hiro.yml's format), got a {type(entries).__name__}")
     if env_id not in entries:
         parser.error(f"--env {env_id} has no entry in {path}; the entries: {sorted(entries)}")
+    try:
+        hiro_hyperparams(env_id, conf_file)
+    except ValueError as error:
+        parser.error(str(error))
 
 
 def check_env_kwargs_argument(parser: argparse.ArgumentParser, env_id: str, pairs: list[str]) -> None:

@@ -259,6 +259,26 @@ def test_point_goal_presets_coincide() -> None:
     assert tuple(specs[0].goal_half_range) == tuple(specs[1].goal_half_range)
 
 
+def test_an_entry_with_a_wrapper_the_benchmark_does_not_apply_is_refused(tmp_path: Path) -> None:
+    """An entry's zoo ``env_wrapper`` other than SuccessInfo would be left out of the rows: a usage error."""
+    import yaml
+
+    pytest.importorskip("gymnasium_robotics")
+
+    entries = yaml.safe_load((ROOT / "hyperparams" / "hiro.yml").read_text())
+    entry = dict(
+        entries["AntMaze_UMaze-v5"], env_wrapper=["sb3_hiro.dict_obs.SuccessInfo", "sb3_hiro_envs.robotics.ReleaseAnt"]
+    )
+    conf = tmp_path / "hiro.yml"
+    conf.write_text(yaml.safe_dump({"AntMaze_UMaze-v5": entry}))
+    args = ["--env", "AntMaze_UMaze-v5", "--gym-packages", "gymnasium_robotics", "--algos", "hiro", "--conf-file", str(conf)]
+    result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "learning.py"), *args], capture_output=True, text=True)
+    assert result.returncode == 2
+    assert (
+        "wraps the env in env_wrapper: ['sb3_hiro.dict_obs.SuccessInfo', 'sb3_hiro_envs.robotics.ReleaseAnt']" in result.stderr
+    )
+
+
 def test_set_overrides_parse_literals_and_names() -> None:
     overrides = parse_key_values(["high_actor_learning_rate=1e-4", "correction=fun", "c=5", "correction_std_scale=0.25"])
     assert overrides == {"high_actor_learning_rate": 1e-4, "correction": "fun", "c": 5, "correction_std_scale": 0.25}
