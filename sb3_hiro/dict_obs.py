@@ -222,13 +222,17 @@ def step_success(info: Mapping[str, Any]) -> bool | None:
     return None
 
 
-class SuccessInfo(gym.Wrapper):
+class SuccessInfo(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """
     Reports Gymnasium-Robotics' ``info["success"]`` as ``info["is_success"]``, the key SB3's
     ``EvalCallback`` and :func:`~stable_baselines3.common.evaluation.evaluate_policy` read.
 
     :param env: the env
     """
+
+    def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)  # env.spec can make the wrapped env again
+        gym.Wrapper.__init__(self, env)
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)

@@ -99,7 +99,7 @@ def mujoco_model(env: gym.Env) -> Any:
     return mujoco_agent(env).model
 
 
-class ActuatorGear(gym.Wrapper):
+class ActuatorGear(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """
     Sets the gear of every actuator of the env's MuJoCo model: the torque (force) per unit of action.
 
@@ -112,7 +112,8 @@ class ActuatorGear(gym.Wrapper):
     """
 
     def __init__(self, env: gym.Env, gear: float = RELEASE_ANT_GEAR) -> None:
-        super().__init__(env)
+        gym.utils.RecordConstructorArgs.__init__(self, gear=gear)  # env.spec can make the wrapped env again
+        gym.Wrapper.__init__(self, env)
         self.gear = _check_gear(gear)
         mujoco_model(env).actuator_gear[:, 0] = self.gear
 
@@ -132,6 +133,7 @@ class ReleaseAnt(ActuatorGear):
     """
 
     def __init__(self, env: gym.Env) -> None:
+        gym.utils.RecordConstructorArgs.__init__(self)  # its own arguments (none); the first record is kept
         model = mujoco_model(env)
         name = env.spec.id if env.spec else env
         joints = {model.joint(model.actuator_trnid[a, 0]).name for a in range(model.nu)} if model.nu else set()

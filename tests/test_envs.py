@@ -623,6 +623,30 @@ def test_release_ant_refuses_an_env_that_is_not_gymnasiums_ant() -> None:
         ReleaseAnt(gym.make("AntMaze-v0"))  # the release's ant already: gear 30 would give torques of ±900
 
 
+@pytest.mark.parametrize("wrapper", ["ReleaseAnt", "ActuatorGear", "SuccessInfo"])
+def test_the_packages_wrappers_pass_the_env_checker_and_are_made_again_from_the_spec(wrapper: str) -> None:
+    """Each wrapper records its arguments (Gymnasium's ``RecordConstructorArgs``): the env checker, which makes
+    the env again from its spec, passes, and ``gym.make(env.spec)`` gives the same wrapped ant."""
+    pytest.importorskip("gymnasium_robotics")
+    from gymnasium.utils.env_checker import check_env
+
+    from sb3_hiro.cli import import_gym_packages
+    from sb3_hiro.dict_obs import SuccessInfo
+    from sb3_hiro_envs.robotics import ActuatorGear, ReleaseAnt, mujoco_model
+
+    import_gym_packages(["gymnasium_robotics"])
+    make = {"ReleaseAnt": ReleaseAnt, "ActuatorGear": lambda env: ActuatorGear(env, gear=40), "SuccessInfo": SuccessInfo}
+    env = make[wrapper](gym.make("AntMaze_UMaze-v5"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the checker's warnings on infinite bounds and on a wrapped env
+        check_env(env, skip_render_check=True)
+    again = gym.make(env.spec)
+    assert [spec.name for spec in again.spec.additional_wrappers][-1] == wrapper
+    for attribute in ("actuator_gear", "geom_solimp"):
+        np.testing.assert_array_equal(getattr(mujoco_model(again), attribute), getattr(mujoco_model(env), attribute))
+    assert mujoco_model(again).opt.timestep == mujoco_model(env).opt.timestep
+
+
 @pytest.mark.parametrize("gear", [0, -30, float("nan"), float("inf"), "30", True, None])
 def test_a_gear_that_is_not_a_positive_number_is_refused_by_name(gear) -> None:
     from sb3_hiro_envs.robotics import ActuatorGear, gymnasium_ant_xml
