@@ -8,7 +8,8 @@ parallel processes (``--workers``, one per core by default). HIRO's settings are
 of the packaged ``hyperparams/hiro.yml``; flat TD3 uses the same networks, batch size, critic
 learning rate, warm-up and low-level exploration noise. On goal-conditioned Dict envs
 (Gymnasium-Robotics'), ``td3_her`` and ``sac_her`` are SB3's TD3 and SAC with ``HerReplayBuffer``
-(4 future goals) and the same settings (SAC explores by its own entropy-tuned policy).
+(4 future goals) and the same settings (SAC explores by its own entropy-tuned policy). The entry's
+rl-zoo3 ``env_wrapper`` wraps the env of every row, as rl-zoo3 wraps it for training.
 
 Usage::
 
@@ -97,7 +98,7 @@ ALGOS: dict[str, dict[str, Any]] = {
     "td3_her": {},
     "sac_her": {},
 }
-#: the one zoo env_wrapper of hiro.yml that this benchmark applies (make_env does, to every Dict env)
+#: the zoo env_wrapper that make_env gives every Dict env itself (use_entry_wrappers applies the others)
 SUCCESS_INFO = "sb3_hiro.dict_obs.SuccessInfo"
 #: SB3's usual HER settings
 HER_KWARGS = {"n_sampled_goal": 4, "goal_selection_strategy": "future"}
@@ -129,18 +130,73 @@ def hiro_hyperparams(env_id: str, conf_file: str | Path | None = None) -> dict[s
         entry = dict(yaml.safe_load(f)[env_id])
     entry.pop("n_timesteps", None)
     entry.pop("policy", None)
-    wrappers = entry.pop("env_wrapper", None)  # the zoo's; make_env applies SuccessInfo, and only it
-    if wrappers not in (None, SUCCESS_INFO, [SUCCESS_INFO]):
-        raise ValueError(
-            f"the {env_id} entry of {conf_file or DEFAULT_HYPERPARAMS} wraps the env in env_wrapper: {wrappers!r}; this "
-            f"benchmark applies only {SUCCESS_INFO} (for Dict envs), so its rows would not be that entry's. Give the "
-            "wrapper's change as --env-kwargs, or leave it out of the entry"
-        )
+    entry.pop("env_wrapper", None)  # the zoo's: use_entry_wrappers applies it
     if isinstance(entry.get("policy_kwargs"), str):
         entry["policy_kwargs"] = eval(entry["policy_kwargs"])  # the zoo's own convention for this field
     if isinstance(entry.get("train_freq"), list):
         entry["train_freq"] = tuple(entry["train_freq"])  # YAML has no tuples; rl-zoo3 converts it the same way
     return entry
+
+
+def entry_wrappers(env_id: str, conf_file: str | Path | None = None) -> list[tuple[str, dict[str, Any]]]:
+    """
+    The wrappers of the env's entry (rl-zoo3's ``env_wrapper``: a class path, a ``{path: kwargs}`` mapping, or a
+    list of either) as (class path, kwargs) in the order they wrap, without SuccessInfo, which
+    :func:`sb3_hiro.evaluation.make_env` gives every Dict env.
+
+    :raises ValueError: for an ``env_wrapper`` of none of those forms
+    """
+    import yaml
+
+    from sb3_hiro.defaults import DEFAULT_HYPERPARAMS
+
+    with open(DEFAULT_HYPERPARAMS if conf_file is None else conf_file) as f:
+        spec = (yaml.safe_load(f)[env_id] or {}).get("env_wrapper")
+    items = [] if spec is None else spec if isinstance(spec, list) else [spec]
+    wrappers = []
+    for item in items:
+        if isinstance(item, str):
+            wrappers.append((item, {}))
+        elif isinstance(item, dict) and len(item) == 1 and isinstance(next(iter(item.values())) or {}, dict):
+            ((path, kwargs),) = item.items()
+            wrappers.append((path, dict(kwargs or {})))
+        else:
+            raise ValueError(
+                f"the {env_id} entry's env_wrapper {spec!r}: each wrapper must be a class path or a one-key mapping "
+                "{class path: keyword arguments}, as rl-zoo3 reads it"
+            )
+    return [(path, kwargs) for path, kwargs in wrappers if path != SUCCESS_INFO]
+
+
+#: each env ID's spec as its package registered it, before :func:`use_entry_wrappers` changed it
+_REGISTERED: dict[str, Any] = {}
+
+
+def use_entry_wrappers(env_id: str, conf_file: str | Path | None = None) -> None:
+    """
+    Register ``env_id`` again in this process with its entry's wrappers (:func:`entry_wrappers`) as the spec's
+    ``additional_wrappers``, so that every ``gym.make(env_id)`` of the run (training, evaluations, the probe, the
+    best model's re-evaluation) gives the env that rl-zoo3 trains on for that entry, and so do the flat rows.
+
+    :raises ValueError: for a wrapper that cannot be imported
+    """
+    import dataclasses
+    import importlib
+
+    import gymnasium as gym
+    from gymnasium.envs.registration import WrapperSpec
+
+    wrappers = entry_wrappers(env_id, conf_file)
+    specs = []
+    for path, kwargs in wrappers:
+        module, _, name = path.rpartition(".")
+        try:
+            getattr(importlib.import_module(module), name)
+        except (ImportError, AttributeError, ValueError) as error:
+            raise ValueError(f"the {env_id} entry's env_wrapper {path}: cannot be imported ({error})") from error
+        specs.append(WrapperSpec(name=name, entry_point=f"{module}:{name}", kwargs=kwargs))
+    registered = _REGISTERED.setdefault(env_id, gym.spec(env_id))  # as its package registered it
+    gym.registry[env_id] = dataclasses.replace(registered, additional_wrappers=registered.additional_wrappers + tuple(specs))
 
 
 def check_env_argument(
@@ -168,7 +224,7 @@ def check_env_argument(
     if env_id not in entries:
         parser.error(f"--env {env_id} has no entry in {path}; the entries: {sorted(entries)}")
     try:
-        hiro_hyperparams(env_id, conf_file)
+        use_entry_wrappers(env_id, conf_file)
     except ValueError as error:
         parser.error(str(error))
 
@@ -313,6 +369,7 @@ def run(
     from sb3_hiro.cli import import_gym_packages
 
     import_gym_packages(gym_packages)
+    use_entry_wrappers(env_id, conf_file)
     if algo in FLAT and overrides:
         raise ValueError("--set applies to HIRO's rows only; run td3 in a command of its own")
     import torch as th
@@ -454,6 +511,7 @@ def reevaluate_best(
     best_episodes: int = 50,
     gym_packages: tuple[str, ...] = (),
     env_kwargs: dict[str, Any] | None = None,
+    conf_file: str | None = None,
 ) -> dict[str, Any] | None:
     """
     The model of a run's best evaluation so far (``models/<row>_seed<k>_best.zip``) re-evaluated on
@@ -466,6 +524,7 @@ def reevaluate_best(
     from sb3_hiro.cli import import_gym_packages
 
     import_gym_packages(gym_packages)
+    use_entry_wrappers(env_id, conf_file)
     import torch as th
 
     from sb3_hiro import HIRO
@@ -835,7 +894,7 @@ def job_calls(args: argparse.Namespace, overrides: dict[str, Any], storage: str)
     for algo, seed in [(algo, seed) for seed in args.seeds for algo in args.algos]:
         if args.best_so_far:
             packages = tuple(args.gym_packages)
-            call = (algo, args.env, seed, storage, args.tag, args.best_episodes, packages, env_kwargs)
+            call = (algo, args.env, seed, storage, args.tag, args.best_episodes, packages, env_kwargs, args.conf_file)
             calls.append((reevaluate_best, call))
             continue
         call = (

@@ -259,24 +259,53 @@ def test_point_goal_presets_coincide() -> None:
     assert tuple(specs[0].goal_half_range) == tuple(specs[1].goal_half_range)
 
 
-def test_an_entry_with_a_wrapper_the_benchmark_does_not_apply_is_refused(tmp_path: Path) -> None:
-    """An entry's zoo ``env_wrapper`` other than SuccessInfo would be left out of the rows: a usage error."""
+def test_an_entrys_zoo_wrappers_wrap_every_env_of_the_rows(learning: ModuleType, tmp_path: Path) -> None:
+    """The entry's ``env_wrapper`` (rl-zoo3's forms) wraps the env of training, evaluation and the flat rows alike;
+    another entry in the same process leaves it unwrapped; a wrapper that cannot be imported is a usage error."""
     import yaml
 
     pytest.importorskip("gymnasium_robotics")
+    from sb3_hiro.cli import import_gym_packages
+    from sb3_hiro.evaluation import make_env
+    from sb3_hiro_envs.robotics import mujoco_model
 
+    import_gym_packages(["gymnasium_robotics"])
     entries = yaml.safe_load((ROOT / "hyperparams" / "hiro.yml").read_text())
-    entry = dict(
-        entries["AntMaze_UMaze-v5"], env_wrapper=["sb3_hiro.dict_obs.SuccessInfo", "sb3_hiro_envs.robotics.ReleaseAnt"]
+    base = entries["AntMaze_UMaze-v5"]
+    wrapped, forms, plain, bad = (tmp_path / f"{name}.yml" for name in ("wrapped", "forms", "plain", "bad"))
+    wrapped.write_text(
+        yaml.safe_dump(
+            {"AntMaze_UMaze-v5": {**base, "env_wrapper": [learning.SUCCESS_INFO, "sb3_hiro_envs.robotics.ReleaseAnt"]}}
+        )
     )
-    conf = tmp_path / "hiro.yml"
-    conf.write_text(yaml.safe_dump({"AntMaze_UMaze-v5": entry}))
-    args = ["--env", "AntMaze_UMaze-v5", "--gym-packages", "gymnasium_robotics", "--algos", "hiro", "--conf-file", str(conf)]
+    forms.write_text(
+        yaml.safe_dump({"AntMaze_UMaze-v5": {**base, "env_wrapper": {"sb3_hiro_envs.robotics.ActuatorGear": {"gear": 40}}}})
+    )
+    plain.write_text(yaml.safe_dump({"AntMaze_UMaze-v5": base}))
+    bad.write_text(yaml.safe_dump({"AntMaze_UMaze-v5": {**base, "env_wrapper": ["sb3_hiro_envs.robotics.NoSuchWrapper"]}}))
+    assert learning.entry_wrappers("AntMaze_UMaze-v5", wrapped) == [("sb3_hiro_envs.robotics.ReleaseAnt", {})]
+    assert learning.entry_wrappers("AntMaze_UMaze-v5", forms) == [("sb3_hiro_envs.robotics.ActuatorGear", {"gear": 40})]
+    assert learning.entry_wrappers("AntMaze_UMaze-v5") == []  # the packaged entry: SuccessInfo only
+    try:
+        learning.use_entry_wrappers("AntMaze_UMaze-v5", wrapped)
+        env = make_env("AntMaze_UMaze-v5", evaluation=True)
+        assert mujoco_model(env).opt.timestep == 0.02 and mujoco_model(env).actuator_gear[0, 0] == 30.0
+        assert [w.name for w in env.spec.additional_wrappers] == ["ReleaseAnt", "SuccessInfo"]
+        learning.use_entry_wrappers("AntMaze_UMaze-v5", forms)
+        assert mujoco_model(make_env("AntMaze_UMaze-v5")).actuator_gear[0, 0] == 40.0
+        learning.use_entry_wrappers("AntMaze_UMaze-v5", plain)
+        assert mujoco_model(make_env("AntMaze_UMaze-v5")).actuator_gear[0, 0] == 150.0
+        out = tmp_path / "out"
+        learning.run(
+            "td3_her", "AntMaze_UMaze-v5", 0, 200, 200, 1, str(out), best_episodes=0, probe_trials=0, conf_file=str(wrapped)
+        )
+        assert mujoco_model(gym.make("AntMaze_UMaze-v5")).opt.timestep == 0.02  # the run's env, flat row too
+    finally:
+        learning.use_entry_wrappers("AntMaze_UMaze-v5")  # as registered, for the other tests
+    args = ["--env", "AntMaze_UMaze-v5", "--gym-packages", "gymnasium_robotics", "--algos", "hiro", "--conf-file", str(bad)]
     result = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "learning.py"), *args], capture_output=True, text=True)
     assert result.returncode == 2
-    assert (
-        "wraps the env in env_wrapper: ['sb3_hiro.dict_obs.SuccessInfo', 'sb3_hiro_envs.robotics.ReleaseAnt']" in result.stderr
-    )
+    assert "env_wrapper sb3_hiro_envs.robotics.NoSuchWrapper: cannot be imported" in result.stderr
 
 
 def test_set_overrides_parse_literals_and_names() -> None:
