@@ -36,8 +36,8 @@ RELEASE_ANT_GEAR = 30.0
 RELEASE_ANT_TIMESTEP = 0.02
 RELEASE_ANT_SOLIMP = (0.8, 0.8, 0.01)
 #: Gymnasium's ant.xml has eight motors, one per joint
-_ANT_MOTORS = 8
 _ANT_JOINTS = tuple(f"{part}_{leg}" for leg in range(1, 5) for part in ("hip", "ankle"))
+_ANT_MOTORS = len(_ANT_JOINTS)
 _MOTOR_GEAR = re.compile(r'(<motor [^>]*gear=")[^"]*"')
 
 
@@ -136,7 +136,7 @@ class ReleaseAnt(ActuatorGear):
         gym.utils.RecordConstructorArgs.__init__(self)  # its own arguments (none); the first record is kept
         model = mujoco_model(env)
         name = env.spec.id if env.spec else env
-        joints = {model.joint(model.actuator_trnid[a, 0]).name for a in range(model.nu)} if model.nu else set()
+        joints = {model.joint(model.actuator_trnid[a, 0]).name for a in range(model.nu)}
         if model.nu != _ANT_MOTORS or joints != set(_ANT_JOINTS):
             raise ValueError(
                 f"ReleaseAnt needs Gymnasium's ant, whose {_ANT_MOTORS} motors drive the joints {', '.join(_ANT_JOINTS)}; "
